@@ -848,3 +848,78 @@ fn simultaneous_events_fire_together() {
     assert!((rec.events[1].0 - 0.7).abs() < 1e-12);
     assert_eq!(stats.events, vec![1, 1, 1]);
 }
+
+// ---------------------------------------------------------------- signature changes
+
+/// Harmonic oscillator x'' = -x, x(0) = 0, x'(0) = 1 (so x = sin t) with the
+/// discrete signature floor(4 x + 4): it changes where sin t = k/4, at
+/// t = asin(k/4) (+ periods), located by bisection without an event function.
+struct Staircase {
+    signature_calls: u64,
+}
+
+impl OdeSystem for Staircase {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) {
+        dydt[0] = y[1];
+        dydt[1] = -y[0];
+    }
+    fn has_signature(&self) -> bool {
+        true
+    }
+    fn signature(&mut self, _t: f64, y: &[f64]) -> u64 {
+        self.signature_calls += 1;
+        (4.0 * y[0] + 4.0).floor() as u64
+    }
+}
+
+#[derive(Default)]
+struct Changes(Vec<(f64, f64, u64, u64, f64)>);
+
+impl Observer for Changes {
+    fn on_signature_change(&mut self, c: &usm::integrate::SignatureChange<'_>) {
+        self.0
+            .push((c.t_before, c.t, c.before, c.after, c.state_after[0]));
+    }
+}
+
+#[test]
+fn signature_changes_are_located_by_bisection() {
+    for method in [Method::Dopri5, Method::Dop853] {
+        let mut sys = Staircase { signature_calls: 0 };
+        let mut integ = Integrator::new(settings(method, 1e-12));
+        let mut obs = Changes::default();
+        let stats = integ
+            .integrate(&mut sys, 0.0, &[0.0, 1.0], 3.0, &mut obs)
+            .unwrap();
+        // Over [0, 3] sin t rises through 1/4, 2/4, 3/4, peaks at 1 (4 sin t
+        // = 4 is not reached between floating-point checks) and falls back: 6 changes.
+        let want: Vec<f64> = [0.25_f64, 0.5, 0.75]
+            .iter()
+            .map(|v| v.asin())
+            .chain([0.75_f64, 0.5, 0.25].iter().map(|v| PI - v.asin()))
+            .collect();
+        assert_eq!(obs.0.len(), want.len(), "{method:?}: {:?}", obs.0);
+        assert_eq!(stats.signature_changes, want.len() as u64);
+        for (c, w) in obs.0.iter().zip(&want) {
+            let (lo, hi, before, after, x) = *c;
+            // Bracket width: the event tolerance 1e-12 * (|t| + |h|).
+            assert!(hi - lo <= 1e-11, "{method:?}: bracket {lo} {hi}");
+            assert!(
+                lo <= *w + 1e-10 && *w <= hi + 1e-10,
+                "{method:?}: {w} not in [{lo}, {hi}]"
+            );
+            assert_ne!(before, after);
+            // The restart state is on the new side and on the trajectory.
+            assert!(
+                (x - hi.sin()).abs() < 1e-10,
+                "{method:?}: x {x} vs {}",
+                hi.sin()
+            );
+        }
+        // Signatures are cheap but not free: one per accepted step, plus the bisections.
+        assert!(sys.signature_calls < 200 * (stats.accepted_steps + 1));
+    }
+}

@@ -60,3 +60,100 @@ fn start_up_turns_and_standing_wave_does_not() {
         );
     }
 }
+
+/// Records located topology changes (bracket and both states).
+#[derive(Default)]
+struct Changes(Vec<(f64, f64, Vec<f64>, Vec<f64>)>);
+
+impl usm::integrate::Observer for Changes {
+    fn on_signature_change(&mut self, c: &usm::integrate::SignatureChange<'_>) {
+        self.0.push((
+            c.t_before,
+            c.t,
+            c.state_before.to_vec(),
+            c.state_after.to_vec(),
+        ));
+    }
+}
+
+/// Smallest zone indicator `min(k_N eps, p)` over the ring, computed
+/// independently of the layer's bracketing grid: a fine scan of the modal
+/// fields refined by golden sections (Pa).
+fn min_indicator(sys: &usm::sim::MotorSystem, y: &[f64]) -> f64 {
+    let model = sys.model;
+    let l = sys.layout;
+    let (sb, rb) = (&model.stator_basis, &model.rotor_basis);
+    let kn = sys.layer.normal_stiffness_n_m3;
+    let theta = sys.layer.relaxation_time_s;
+    let cd = y[l.cd()];
+    let h = |x: f64| {
+        let eps = sys.layer.precompression_m + sb.value(&y[l.qs()], x) - rb.value(&y[l.qr()], x);
+        let d1 = sb.eval(&y[l.qs()], x).d1 - rb.eval(&y[l.qr()], x).d1;
+        let rate = sb.value(&y[l.vs()], x) - rb.value(&y[l.vr()], x) + cd * d1;
+        (kn * eps).min(kn * (eps + theta * rate))
+    };
+    let length = model.geometry.model_length_m;
+    let n = 20_000;
+    let (mut best_x, mut best) = (0.0, f64::INFINITY);
+    for i in 0..n {
+        let x = i as f64 * length / n as f64;
+        let v = h(x);
+        if v < best {
+            (best_x, best) = (x, v);
+        }
+    }
+    let (mut a, mut b) = (best_x - length / n as f64, best_x + length / n as f64);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..80 {
+        let (c, d) = (b - g * (b - a), a + g * (b - a));
+        if h(c) < h(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    best.min(h(0.5 * (a + b)))
+}
+
+/// The start-up's first topology change (full contact opens into one zone per
+/// wave) is located where the smallest indicator over the ring crosses zero:
+/// it is >= 0 just before and <= 0 at the restart point, and the bracket is
+/// the event tolerance (1e-12 of the time). The opening is simultaneous in
+/// all waves (the n_waves-periodic state), so one change opens n_waves gaps.
+#[test]
+#[ignore]
+fn topology_change_is_located_where_the_contact_opens() {
+    use usm::integrate::Integrator;
+    let sc = Scenario::default_run();
+    let model = Model::build(&sc).unwrap();
+    let (exc, load) = usm::sim::system::drive_from_scenario(&sc);
+    let mut sys = usm::sim::MotorSystem::new(&model, exc, load, 96).unwrap();
+    let mut o = RunOptions::from_model(&model);
+    o.layer_points = 96;
+    let mut settings = usm::sim::integrator_settings(&model, &sys.layout, &o);
+    settings.sampling = usm::integrate::Sampling::None;
+    let mut integ = Integrator::new(settings);
+    let mut changes = Changes::default();
+    let y0 = sys.initial_state();
+    integ
+        .integrate(&mut sys, 0.0, &y0, 2.6e-4, &mut changes)
+        .unwrap();
+    assert!(!changes.0.is_empty(), "the contact never opened");
+    let (t0, t1, before, after) = &changes.0[0];
+    assert!(t1 - t0 <= 1e-12 * 2.0 * t1, "bracket [{t0}, {t1}]");
+    let (zones_before, full_before) = sys.zones_at(*t0, before);
+    let (zones_after, full_after) = sys.zones_at(*t1, after);
+    assert!(full_before && zones_before.len() == 1);
+    assert!(!full_after && zones_after.len() == model.geometry.n_waves);
+    // Indicator scale: the static pressure k_N delta0; it moves by ~1e6 of
+    // it per second of the period (k_N * amplitude * Omega ~ 1e13 Pa/s), so
+    // over the bracket the crossing is pinned to < 1e-12 * scale.
+    let scale = sys.layer.normal_stiffness_n_m3 * sys.layer.precompression_m;
+    let (hb, ha) = (min_indicator(&sys, before), min_indicator(&sys, after));
+    assert!(hb >= -1e-9 * scale, "before: {hb} Pa");
+    assert!(ha <= 1e-9 * scale, "after: {ha} Pa");
+    assert!(
+        hb.abs().max(ha.abs()) < 1e-6 * scale,
+        "{hb} {ha} vs {scale}"
+    );
+}

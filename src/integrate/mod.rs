@@ -72,6 +72,36 @@ pub trait OdeSystem {
     fn handle_event(&mut self, _t: f64, _y: &mut [f64], _fired: &[usize]) -> EventAction {
         EventAction::Continue
     }
+
+    /// Whether [`OdeSystem::signature`] is used.
+    fn has_signature(&self) -> bool {
+        false
+    }
+
+    /// A discrete description of the state (for example a contact topology)
+    /// whose changes are events without a continuous event function. It is
+    /// compared at every accepted step's end, and on the event sub-intervals
+    /// when the dense output is computed anyway; a change is located by
+    /// bisection on the dense output to the event tolerance, the step is cut
+    /// there and the integration restarts with the new signature (so it does
+    /// not re-trigger). A change that reverts within one step and is not on a
+    /// checked sub-interval is missed.
+    fn signature(&mut self, _t: f64, _y: &[f64]) -> u64 {
+        0
+    }
+}
+
+/// A located change of [`OdeSystem::signature`], as seen by an [`Observer`].
+#[derive(Debug)]
+pub struct SignatureChange<'a> {
+    /// Bracket of the change: the signature is `before` at `t_before` and
+    /// `after` at `t` (the restart time), `t - t_before` <= the event tolerance.
+    pub t_before: f64,
+    pub t: f64,
+    pub before: u64,
+    pub after: u64,
+    pub state_before: &'a [f64],
+    pub state_after: &'a [f64],
 }
 
 /// One located event as seen by an [`Observer`].
@@ -116,6 +146,9 @@ pub trait Observer {
 
     /// A located event, after the system handled it.
     fn on_event(&mut self, _event: &EventReport<'_>) {}
+
+    /// A located change of the system's signature.
+    fn on_signature_change(&mut self, _change: &SignatureChange<'_>) {}
 
     /// Return true to receive [`Observer::on_step`]; with DOP853 this costs
     /// three extra rhs evaluations per step for the dense output.
@@ -248,6 +281,8 @@ pub struct Stats {
     pub event_evaluations: u64,
     /// Number of firings per event index.
     pub events: Vec<u64>,
+    /// Located changes of [`OdeSystem::signature`].
+    pub signature_changes: u64,
     /// Time reached: `t_end`, or the event time after [`EventAction::Stop`].
     pub t_final: f64,
     pub stopped_by_event: bool,
@@ -264,6 +299,7 @@ impl Stats {
         self.rejected_steps = 0;
         self.rhs_evaluations = 0;
         self.event_evaluations = 0;
+        self.signature_changes = 0;
         self.events.clear();
         self.events.resize(event_count, 0);
         self.t_final = f64::NAN;
@@ -275,6 +311,7 @@ impl Stats {
         self.rejected_steps += other.rejected_steps;
         self.rhs_evaluations += other.rhs_evaluations;
         self.event_evaluations += other.event_evaluations;
+        self.signature_changes += other.signature_changes;
         if self.events.len() < other.events.len() {
             self.events.resize(other.events.len(), 0);
         }
@@ -339,6 +376,9 @@ pub struct Integrator {
     y_stage: Vec<f64>,
     y_dense: Vec<f64>,
     y_event: Vec<f64>,
+    /// Bracket states of a signature change.
+    y_sig_lo: Vec<f64>,
+    y_sig_hi: Vec<f64>,
     /// Stage derivatives, stage-major: stage s is `k[s*n..(s+1)*n]`.
     k: Vec<f64>,
     dense: Vec<f64>,
@@ -367,6 +407,8 @@ impl Integrator {
             y_stage: Vec::new(),
             y_dense: Vec::new(),
             y_event: Vec::new(),
+            y_sig_lo: Vec::new(),
+            y_sig_hi: Vec::new(),
             k: Vec::new(),
             dense: Vec::new(),
             atol: Vec::new(),
@@ -540,6 +582,8 @@ impl Integrator {
             &mut self.y_stage,
             &mut self.y_dense,
             &mut self.y_event,
+            &mut self.y_sig_lo,
+            &mut self.y_sig_hi,
         ] {
             v.resize(n, 0.0);
         }
@@ -648,6 +692,12 @@ impl Integrator {
             system.events(t0, &self.y, &mut self.events.g_left);
             self.stats.event_evaluations += 1;
         }
+        let has_signature = system.has_signature();
+        let mut sig_left = if has_signature {
+            system.signature(t0, &self.y)
+        } else {
+            0
+        };
         if !continuing {
             self.quiet_until = t0 + self.event_tolerance(t0, h);
         }
@@ -769,7 +819,14 @@ impl Integrator {
 
             let sample_inside =
                 sample_time(&self.settings.sampling, self.next_sample).is_some_and(|s| s < t_new);
-            if method == Method::Dopri5 || m > 0 || wants_steps || sample_inside {
+            let sig_end = if has_signature {
+                system.signature(t_new, &self.y_new)
+            } else {
+                0
+            };
+            let sig_changed_at_end = sig_end != sig_left;
+            let dense_ready = method == Method::Dopri5 || m > 0 || wants_steps || sample_inside;
+            if dense_ready || sig_changed_at_end {
                 rk::prepare_dense(
                     method,
                     system,
@@ -809,7 +866,56 @@ impl Integrator {
             } else {
                 None
             };
-            let t_stop = event_time.unwrap_or(t_new);
+            let mut t_stop = event_time.unwrap_or(t_new);
+
+            // Signature: find the first checked point in (t, t_stop] where it
+            // differs, then bisect the bracket.
+            let mut sig_change: Option<(f64, f64, u64)> = None;
+            if has_signature {
+                let tol = self.event_tolerance(t, h_step);
+                let checks = if dense_ready { subintervals } else { 1 };
+                let mut lo = t;
+                for j in 1..=checks {
+                    let tj = if j == checks {
+                        t_stop
+                    } else {
+                        (t + h_step * j as f64 / checks as f64).min(t_stop)
+                    };
+                    if tj <= lo {
+                        continue;
+                    }
+                    let sj = if tj == t_new {
+                        sig_end
+                    } else {
+                        view.eval(tj, &mut self.y_sig_hi);
+                        system.signature(tj, &self.y_sig_hi)
+                    };
+                    if sj != sig_left {
+                        let mut hi = tj;
+                        let mut s_hi = sj;
+                        while hi - lo > tol {
+                            let mid = 0.5 * (lo + hi);
+                            if mid <= lo || mid >= hi {
+                                break;
+                            }
+                            view.eval(mid, &mut self.y_sig_hi);
+                            let sm = system.signature(mid, &self.y_sig_hi);
+                            if sm == sig_left {
+                                lo = mid;
+                            } else {
+                                hi = mid;
+                                s_hi = sm;
+                            }
+                        }
+                        sig_change = Some((lo, hi, s_hi));
+                        break;
+                    }
+                    lo = tj;
+                }
+            }
+            if let Some((_, hi, _)) = sig_change {
+                t_stop = hi;
+            }
 
             while let Some(s) = sample_time(&self.settings.sampling, self.next_sample) {
                 if s > t_stop || s > t_end {
@@ -830,7 +936,46 @@ impl Integrator {
                 });
             }
 
+            if let Some((lo, hi, s_hi)) = sig_change {
+                if lo == t {
+                    self.y_sig_lo.copy_from_slice(&self.y);
+                } else {
+                    view.eval(lo, &mut self.y_sig_lo);
+                }
+                if hi == t_new {
+                    self.y_sig_hi.copy_from_slice(&self.y_new);
+                } else {
+                    view.eval(hi, &mut self.y_sig_hi);
+                }
+                self.y.copy_from_slice(&self.y_sig_hi);
+                self.t = hi;
+                self.stats.signature_changes += 1;
+                observer.on_signature_change(&SignatureChange {
+                    t_before: lo,
+                    t: hi,
+                    before: sig_left,
+                    after: s_hi,
+                    state_before: &self.y_sig_lo,
+                    state_after: &self.y_sig_hi,
+                });
+                sig_left = s_hi;
+                system.rhs(hi, &self.y, &mut self.k[..n]);
+                self.stats.rhs_evaluations += 1;
+                if rk::first_non_finite(&self.k[..n]).is_some() {
+                    return Err(IntegrateError::NonFinite {
+                        t: hi,
+                        what: NonFiniteKind::Derivative,
+                    });
+                }
+                if m > 0 {
+                    system.events(hi, &self.y, &mut self.events.g_left);
+                    self.stats.event_evaluations += 1;
+                }
+                continue;
+            }
+
             let Some(t_event) = event_time else {
+                sig_left = sig_end;
                 std::mem::swap(&mut self.y, &mut self.y_new);
                 self.k.copy_within(fsal * n..(fsal + 1) * n, 0);
                 self.t = t_new;
@@ -879,6 +1024,9 @@ impl Integrator {
             }
             system.events(t_event, &self.y, &mut self.events.g_left);
             self.stats.event_evaluations += 1;
+            if has_signature {
+                sig_left = system.signature(t_event, &self.y);
+            }
         }
         self.h_next = Some(h);
         Ok(())

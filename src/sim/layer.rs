@@ -209,8 +209,10 @@ pub struct LayerWorkspace {
     pub point_state: Vec<u8>,
     pub contact_points: usize,
     pub stick_points: usize,
-    grid_h: Vec<f64>,
-    grid_d: Vec<f64>,
+    /// `k_N eps` and `p` on the grid; crossings found by the cell search.
+    grid_e: Vec<f64>,
+    grid_p: Vec<f64>,
+    crossings: Vec<(f64, bool)>,
     /// `q_s - q_r` and `v_s - v_r` on the larger basis.
     diff_q: Vec<f64>,
     diff_v: Vec<f64>,
@@ -252,7 +254,7 @@ impl LayerModel {
             length_m,
             points,
             friction,
-            grid: (16 * max_harmonic).max(64),
+            grid: (6 * max_harmonic).max(32),
             basis: FourierBasis::new(length_m, max_harmonic),
             gauss: quadrature::gauss_legendre(16),
             grid_rows: TrigRows::default(),
@@ -291,8 +293,9 @@ impl LayerModel {
             point_state: vec![0; self.points],
             contact_points: 0,
             stick_points: 0,
-            grid_h: vec![0.0; self.grid + 1],
-            grid_d: vec![0.0; self.grid + 1],
+            grid_e: vec![0.0; self.grid + 1],
+            grid_p: vec![0.0; self.grid + 1],
+            crossings: Vec::with_capacity(256),
             diff_q: vec![0.0; self.basis.dim()],
             diff_v: vec![0.0; self.basis.dim()],
             rot: vec![(1.0, 0.0); self.basis.harmonics],
@@ -362,7 +365,69 @@ impl LayerModel {
         )
     }
 
-    /// Finds the contact zones (exact edges) into `ws.zones`.
+    /// Bounds on `|(k_N eps)''|` and `|p''|` over the ring (Pa/m^2), from
+    /// the coefficients: `|f''| <= sum (jk)^2 |c_j|`.
+    fn curvature_bounds(&self, ws: &LayerWorkspace, cd: f64) -> (f64, f64) {
+        let k = self.basis.wave_number();
+        let (kn, th) = (self.normal_stiffness_n_m3, self.relaxation_time_s);
+        let (mut me, mut mp) = (0.0, 0.0);
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let c = ws.diff_q[2 * j - 1].hypot(ws.diff_q[2 * j]);
+            let v = ws.diff_v[2 * j - 1].hypot(ws.diff_v[2 * j]);
+            me += kj * kj * c;
+            mp += kj * kj * (c + th * (v + cd.abs() * kj * c));
+        }
+        (kn * me, kn * mp)
+    }
+
+    /// `(k_N eps, p)` at `x`.
+    #[inline]
+    fn normal_pair(&self, ws: &LayerWorkspace, cd: f64, x: f64) -> (f64, f64) {
+        let n = self.normal_at(ws, cd, x);
+        (self.normal_stiffness_n_m3 * n.eps, n.pressure)
+    }
+
+    /// Certified search of the cell `[a, b]` for crossings of the indicator
+    /// `min(k_N eps, p)`: a sign change is refined by Brent; without one, the
+    /// curvature bounds say whether the indicator can cross inside (a narrow
+    /// zone or a narrow gap), and if so the cell is halved.
+    #[allow(clippy::too_many_arguments)]
+    fn scan_cell(
+        &self,
+        ws: &LayerWorkspace,
+        cd: f64,
+        (a, ea, pa): (f64, f64, f64),
+        (b, eb, pb): (f64, f64, f64),
+        bounds: (f64, f64),
+        depth: u32,
+        out: &mut Vec<(f64, bool)>,
+    ) {
+        let (fa, fb) = (ea.min(pa), eb.min(pb));
+        if (fa > 0.0) != (fb > 0.0) {
+            out.push((self.brent(ws, cd, a, b, fa, fb), fb > 0.0));
+            return;
+        }
+        let w2 = 0.125 * (b - a) * (b - a);
+        let possible = if fa > 0.0 {
+            // In contact at both ends: can it dip to <= 0 inside?
+            (ea.min(eb) - bounds.0 * w2).min(pa.min(pb) - bounds.1 * w2) <= 0.0
+        } else {
+            // Out at both ends: can it rise above 0 inside?
+            (ea.max(eb) + bounds.0 * w2).min(pa.max(pb) + bounds.1 * w2) > 0.0
+        };
+        if !possible || depth >= 48 || b - a <= 1e-13 * self.length_m {
+            return;
+        }
+        let m = 0.5 * (a + b);
+        let (em, pm) = self.normal_pair(ws, cd, m);
+        self.scan_cell(ws, cd, (a, ea, pa), (m, em, pm), bounds, depth + 1, out);
+        self.scan_cell(ws, cd, (m, em, pm), (b, eb, pb), bounds, depth + 1, out);
+    }
+
+    /// Finds the contact zones (exact edges) into `ws.zones`: the grid
+    /// brackets sign changes, and the certified cell search finds the narrow
+    /// zones and gaps between grid points.
     pub fn find_zones(&self, f: &Fields, ws: &mut LayerWorkspace) {
         self.prepare(f, ws);
         let cd = f.rotor_speed_m_s;
@@ -371,56 +436,43 @@ impl LayerModel {
         let g = self.grid;
         let h = self.length_m / g as f64;
         let t = &self.grid_rows;
+        let kn = self.normal_stiffness_n_m3;
         for k in 0..=g {
             let d0 = ws.diff_q[0] + dot_tail(&ws.diff_q, TrigRows::row(&t.value, t.width, k));
             let d1 = dot_tail(&ws.diff_q, TrigRows::row(&t.d1, t.width, k));
             let v0 = ws.diff_v[0] + dot_tail(&ws.diff_v, TrigRows::row(&t.value, t.width, k));
             let eps = self.precompression_m + d0;
-            let p = self.normal_stiffness_n_m3 * (eps + self.relaxation_time_s * (v0 + cd * d1));
-            ws.grid_h[k] = (self.normal_stiffness_n_m3 * eps).min(p);
-            ws.grid_d[k] = d1;
+            ws.grid_e[k] = kn * eps;
+            ws.grid_p[k] = kn * (eps + self.relaxation_time_s * (v0 + cd * d1));
         }
-        let inside_at_zero = ws.grid_h[0] > 0.0;
+        let bounds = self.curvature_bounds(ws, cd);
+        let mut crossings = std::mem::take(&mut ws.crossings);
+        crossings.clear();
+        for k in 0..g {
+            let lo = (k as f64 * h, ws.grid_e[k], ws.grid_p[k]);
+            let hi = ((k + 1) as f64 * h, ws.grid_e[k + 1], ws.grid_p[k + 1]);
+            self.scan_cell(ws, cd, lo, hi, bounds, 0, &mut crossings);
+        }
+        let inside_at_zero = ws.grid_e[0].min(ws.grid_p[0]) > 0.0;
         let mut current_start: Option<(f64, EdgeKind)> = None;
         let mut first_end: Option<(f64, EdgeKind)> = None;
-        for k in 0..g {
-            let (x0, x1) = (k as f64 * h, (k + 1) as f64 * h);
-            let (h0, h1) = (ws.grid_h[k], ws.grid_h[k + 1]);
-            let mut crossings: [(f64, bool); 2] = [(0.0, false); 2];
-            let mut nc = 0;
-            if (h0 > 0.0) != (h1 > 0.0) {
-                let r = self.brent(ws, cd, x0, x1, h0, h1);
-                crossings[0] = (r, h1 > 0.0);
-                nc = 1;
-            } else if h0 <= 0.0 && h1 <= 0.0 && ws.grid_d[k] > 0.0 && ws.grid_d[k + 1] < 0.0 {
-                // A narrow zone between grid points: the maximum of eps inside
-                // a cell whose ends are both out of contact.
-                let xm = self.max_of_compression(ws, cd, x0, x1);
-                let (hm, _) = self.indicator(ws, cd, xm);
-                if hm > 0.0 {
-                    let a = self.brent(ws, cd, x0, xm, h0, hm);
-                    let b = self.brent(ws, cd, xm, x1, hm, h1);
-                    crossings = [(a, true), (b, false)];
-                    nc = 2;
-                }
-            }
-            for &(x, entering) in &crossings[..nc] {
-                let kind = self.edge_kind(ws, cd, x);
-                if entering {
-                    current_start = Some((x, kind));
-                } else {
-                    match current_start.take() {
-                        Some((s, sk)) => ws.zones.push(Zone {
-                            start_m: s,
-                            end_m: x,
-                            start_kind: sk,
-                            end_kind: kind,
-                        }),
-                        None => first_end = Some((x, kind)),
-                    }
+        for &(x, entering) in &crossings {
+            let kind = self.edge_kind(ws, cd, x);
+            if entering {
+                current_start = Some((x, kind));
+            } else {
+                match current_start.take() {
+                    Some((s, sk)) => ws.zones.push(Zone {
+                        start_m: s,
+                        end_m: x,
+                        start_kind: sk,
+                        end_kind: kind,
+                    }),
+                    None => first_end = Some((x, kind)),
                 }
             }
         }
+        ws.crossings = crossings;
         match (current_start, first_end) {
             (Some((s, sk)), Some((e, ek))) => ws.zones.push(Zone {
                 start_m: s,
@@ -460,12 +512,6 @@ impl LayerModel {
             fb,
             1e-15 * self.length_m,
         )
-    }
-
-    fn max_of_compression(&self, ws: &LayerWorkspace, cd: f64, a: f64, b: f64) -> f64 {
-        let d = |x: f64| self.normal_at(ws, cd, x).eps_d1;
-        let (da, db) = (d(a), d(b));
-        brent_root(d, a, b, da, db, 1e-15 * self.length_m)
     }
 
     /// First and second antiderivatives `(P1, P2)` of the pressure field
@@ -724,7 +770,7 @@ impl LayerModel {
             let wr2 = dot_tail(&ws.rot_qr[..nr], TrigRows::row(&t.d2, t.width, i));
             let row = TrigRows::row(&t.value, t.width, i);
             let v0 = -a_s * vs1 - cd - b_r * (vr1 + cd * wr2);
-            let (tau, rate, stick) = self.point_friction(u, p, v0);
+            let (tau, rate, stick) = self.point_friction(u, p, v0, ws.point_rate_m_s[i]);
             if stick {
                 ws.stick_points += 1;
             }
@@ -764,7 +810,7 @@ impl LayerModel {
 
     /// `(tau, du/dt, sticking)` of a point in contact with pressure `p > 0`.
     #[inline]
-    fn point_friction(&self, u: f64, p: f64, v0: f64) -> (f64, f64, bool) {
+    fn point_friction(&self, u: f64, p: f64, v0: f64, guess: f64) -> (f64, f64, bool) {
         let kt = self.shear_stiffness_n_m3;
         let theta = self.relaxation_time_s;
         match self.friction {
@@ -791,7 +837,7 @@ impl LayerModel {
                     let (m, dm) = TransientFriction::smoothed(mu0, a, alpha, v0 - r);
                     (kt * (u + theta * r) - p * m, kt * theta + p * dm)
                 };
-                let (g0, _) = g(v0);
+                let (g0, dg0) = g(v0);
                 // The root lies between v0 and the rate at which the layer
                 // alone would carry the stick stress.
                 let span = (g0.abs() / (kt * theta)).max(1e-300);
@@ -800,7 +846,13 @@ impl LayerModel {
                 } else {
                     (v0, v0 + span)
                 };
-                let mut r = v0 - g0 / g(v0).1;
+                // Start from the previous evaluation's root when it lies in
+                // the bracket (consecutive evaluations are close in time).
+                let mut r = if guess > lo && guess < hi {
+                    guess
+                } else {
+                    v0 - g0 / dg0
+                };
                 if !(r >= lo && r <= hi) {
                     r = 0.5 * (lo + hi);
                 }

@@ -6,6 +6,7 @@ pub mod drive;
 pub mod layer;
 pub mod run;
 pub mod system;
+pub mod topology;
 
-pub use run::{run, RunOptions, RunSummary};
+pub use run::{integrator_settings, run, RunOptions, RunSummary};
 pub use system::{Load, MotorSystem};

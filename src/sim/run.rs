@@ -9,8 +9,9 @@ use std::time::Instant;
 use serde::Serialize;
 use serde_json::json;
 
-use super::system::{drive_from_scenario, MotorSystem, ENERGY_NAMES};
-use crate::integrate::{Integrator, Method, Observer, Settings, Tolerance};
+use super::system::{drive_from_scenario, Layout, MotorSystem, ENERGY_NAMES};
+use super::topology::{classify, ZoneSet};
+use crate::integrate::{Integrator, Method, Observer, Settings, SignatureChange, Tolerance};
 use crate::model::{FourierBasis, Model};
 use crate::record::{ChannelId, Recorder, RecorderOptions, RunStatus};
 
@@ -69,6 +70,9 @@ pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 struct SampleBuffer {
     times: Vec<f64>,
     states: Vec<f64>,
+    /// Located topology changes: `(t_before, t)` and the two states, flat.
+    change_times: Vec<(f64, f64)>,
+    change_states: Vec<f64>,
 }
 
 impl Observer for SampleBuffer {
@@ -76,6 +80,71 @@ impl Observer for SampleBuffer {
         self.times.push(t);
         self.states.extend_from_slice(y);
     }
+
+    fn on_signature_change(&mut self, c: &SignatureChange<'_>) {
+        self.change_times.push((c.t_before, c.t));
+        self.change_states.extend_from_slice(c.state_before);
+        self.change_states.extend_from_slice(c.state_after);
+    }
+}
+
+impl SampleBuffer {
+    fn clear(&mut self) {
+        self.times.clear();
+        self.states.clear();
+        self.change_times.clear();
+        self.change_states.clear();
+    }
+}
+
+/// Classifies the located topology changes of one segment and writes one
+/// `/events` message per elementary change; returns how many.
+fn write_topology_events(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &mut MotorSystem,
+    buffer: &SampleBuffer,
+    range: std::ops::Range<usize>,
+) -> Result<u64, String> {
+    let dim = system.layout.dim();
+    let length = system.model.geometry.model_length_m;
+    let lambda = system.model.geometry.wavelength_m;
+    let mut written = 0;
+    for k in range {
+        let (t0, t1) = buffer.change_times[k];
+        let base = 2 * k * dim;
+        let (z0, full0) = system.zones_at(t0, &buffer.change_states[base..base + dim]);
+        let (z1, full1) = system.zones_at(t1, &buffer.change_states[base + dim..base + 2 * dim]);
+        let events = classify(
+            ZoneSet {
+                zones: &z0,
+                full_contact: full0,
+            },
+            ZoneSet {
+                zones: &z1,
+                full_contact: full1,
+            },
+            length,
+        );
+        for ev in events {
+            rec.write_json(
+                channel,
+                (t1 * 1e9).round() as u64,
+                &json!({
+                    "kind": ev.kind.as_str(),
+                    "time_s": t1,
+                    "located_within_s": t1 - t0,
+                    "zones_before": z0.len(),
+                    "zones_after": z1.len(),
+                    "location_m": ev.location_m,
+                    "location_wavelengths": ev.location_m / lambda,
+                }),
+            )
+            .map_err(|e| e.to_string())?;
+            written += 1;
+        }
+    }
+    Ok(written)
 }
 
 struct Channels {
@@ -224,14 +293,50 @@ fn add_channels(rec: &mut Recorder) -> Result<Channels, String> {
                     "usm.Event",
                     &[
                         ("kind", "string"),
+                        ("time_s", num),
+                        ("located_within_s", num),
                         ("zones_before", "integer"),
                         ("zones_after", "integer"),
                         ("location_m", num),
+                        ("location_wavelengths", num),
                     ],
                 ),
             )
             .map_err(e)?,
     })
+}
+
+/// Integrator settings of a run: per-component absolute tolerances scaled
+/// to the physical size of each state (modal amplitudes ~1 um at 40 kHz,
+/// layer shear, energies of the model strip), sampling on the output grid,
+/// and steps below a quarter period.
+pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions) -> Settings {
+    let period = 1.0 / model.scenario.excitation.frequency_hz;
+    let dt_sample = period / options.samples_per_period as f64;
+    let mut settings = Settings::new(options.method).with_sampling_interval(0.0, dt_sample);
+    settings.rtol = Tolerance::Scalar(options.rtol);
+    let amp = 1e-6;
+    let omega = 2.0 * std::f64::consts::PI * model.scenario.excitation.frequency_hz;
+    let mut atol = vec![0.0; layout.dim()];
+    for i in layout.qs().chain(layout.qr()) {
+        atol[i] = 1e-6 * amp;
+    }
+    for i in layout.vs().chain(layout.vr()) {
+        atol[i] = 1e-6 * amp * omega;
+    }
+    atol[layout.c()] = 1e-9;
+    atol[layout.cd()] = 1e-7;
+    for i in layout.shear() {
+        atol[i] = 1e-13;
+    }
+    // Energies of the model strip are micro- to millijoules; the accumulators
+    // must resolve the balance to 1e-6 of the input from the first period on.
+    for i in layout.energy() {
+        atol[i] = 1e-18;
+    }
+    settings.atol = Tolerance::PerComponent(atol);
+    settings.h_max = period / 4.0;
+    settings
 }
 
 /// Runs the scenario of `model` and writes `output`. The MCAP file is always
@@ -285,32 +390,8 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     .map_err(|e| e.to_string())?;
 
     let period = 1.0 / model.scenario.excitation.frequency_hz;
-    let dt_sample = period / options.samples_per_period as f64;
     let layout = system.layout;
-    let mut settings = Settings::new(options.method).with_sampling_interval(0.0, dt_sample);
-    settings.rtol = Tolerance::Scalar(options.rtol);
-    let amp = 1e-6;
-    let omega = 2.0 * std::f64::consts::PI * model.scenario.excitation.frequency_hz;
-    let mut atol = vec![0.0; layout.dim()];
-    for i in layout.qs().chain(layout.qr()) {
-        atol[i] = 1e-6 * amp;
-    }
-    for i in layout.vs().chain(layout.vr()) {
-        atol[i] = 1e-6 * amp * omega;
-    }
-    atol[layout.c()] = 1e-9;
-    atol[layout.cd()] = 1e-7;
-    for i in layout.shear() {
-        atol[i] = 1e-13;
-    }
-    // Energies of the model strip are micro- to millijoules; the accumulators
-    // must resolve the balance to 1e-6 of the input from the first period on.
-    for i in layout.energy() {
-        atol[i] = 1e-18;
-    }
-    settings.atol = Tolerance::PerComponent(atol);
-    settings.h_max = period / 4.0;
-    let mut integrator = Integrator::new(settings);
+    let mut integrator = Integrator::new(integrator_settings(model, &layout, options));
 
     let progress = if options.show_progress {
         let pb = indicatif::ProgressBar::new((options.duration_s * 1e6).round() as u64);
@@ -330,12 +411,13 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     let mut buffer = SampleBuffer {
         times: Vec::new(),
         states: Vec::new(),
+        change_times: Vec::new(),
+        change_states: Vec::new(),
     };
     let mut scratch = vec![0.0; layout.dim()];
     let mut status = RunStatus::Completed;
     let mut tail: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
     let mut events = 0u64;
-    let mut last_zones: Option<usize> = None;
     let mut samples = 0u64;
     let mut last_balance = 0.0;
     let dim = layout.dim();
@@ -350,13 +432,27 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             break;
         }
         let t_end = (t + segment).min(options.duration_s);
-        buffer.times.clear();
-        buffer.states.clear();
+        buffer.clear();
         let result = integrator.integrate(&mut system, t, &y, t_end, &mut buffer);
-        // Write what was sampled, also when the segment failed.
+        // Write what was sampled, also when the segment failed; topology
+        // events in time order between the samples.
+        let mut next_change = 0;
         for (k, &ts) in buffer.times.iter().enumerate() {
+            let upto = next_change
+                + buffer.change_times[next_change..]
+                    .iter()
+                    .take_while(|c| c.1 <= ts)
+                    .count();
+            events += write_topology_events(
+                &mut rec,
+                ch.events,
+                &mut system,
+                &buffer,
+                next_change..upto,
+            )?;
+            next_change = upto;
             let ys = &buffer.states[k * dim..(k + 1) * dim];
-            let (zones, balance, speed) = write_sample(
+            let (_zones, balance, speed) = write_sample(
                 &mut rec,
                 &ch,
                 &mut system,
@@ -371,21 +467,15 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             last_balance = balance;
             last_speed = speed;
             samples += 1;
-            if let Some(prev) = last_zones {
-                if prev != zones {
-                    events += 1;
-                    let kind = if zones > prev {
-                        "zones_increased"
-                    } else {
-                        "zones_decreased"
-                    };
-                    let loc = system.ws.zones.first().map_or(0.0, |z| z.start_m);
-                    rec.write_json(ch.events, (ts * 1e9).round() as u64, &json!({"kind": kind, "zones_before": prev, "zones_after": zones, "location_m": loc}))
-                        .map_err(|e| e.to_string())?;
-                }
-            }
-            last_zones = Some(zones);
         }
+        let n_changes = buffer.change_times.len();
+        events += write_topology_events(
+            &mut rec,
+            ch.events,
+            &mut system,
+            &buffer,
+            next_change..n_changes,
+        )?;
         match result {
             Ok(_) => {
                 t = t_end;

@@ -10,7 +10,7 @@ use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use serde::Serialize;
 
 use super::drive::{Excitation, Signal, Voltages};
-use super::layer::{Fields, LayerModel, LayerWorkspace, TransientFriction};
+use super::layer::{Fields, LayerModel, LayerWorkspace, TransientFriction, Zone};
 use crate::integrate::OdeSystem;
 use crate::model::{FourierBasis, Model};
 use crate::scenario::{FrictionLawName, LoadMode, Quantity, Scenario, ScenarioError};
@@ -386,6 +386,14 @@ impl<'m> MotorSystem<'m> {
         }
     }
 
+    /// Contact zones at `(t, y)` (lab coordinates) and whether contact is full.
+    pub fn zones_at(&mut self, t: f64, y: &[f64]) -> (Vec<Zone>, bool) {
+        let cd = self.rotor_speed(t, y);
+        let f = self.fields(y, cd);
+        self.layer.find_zones(&f, &mut self.ws);
+        (self.ws.zones.clone(), self.ws.full_contact)
+    }
+
     /// Modal amplitude of the operating (cos, sin) pair of the stator.
     pub fn operating_amplitude(&self, y: &[f64]) -> f64 {
         let n = self.model.geometry.n_waves;
@@ -424,6 +432,20 @@ impl OdeSystem for MotorSystem<'_> {
 
     fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) {
         self.evaluate(t, y, dydt);
+    }
+
+    fn has_signature(&self) -> bool {
+        true
+    }
+
+    /// The contact topology: zone count and full contact. Its changes are
+    /// the topology events (zone born, vanished, merged, split), located by
+    /// the integrator and classified by [`super::topology::classify`].
+    fn signature(&mut self, t: f64, y: &[f64]) -> u64 {
+        let cd = self.rotor_speed(t, y);
+        let f = self.fields(y, cd);
+        self.layer.find_zones(&f, &mut self.ws);
+        self.ws.zones.len() as u64 | (u64::from(self.ws.full_contact) << 32)
     }
 }
 

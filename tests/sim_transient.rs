@@ -9,6 +9,7 @@ use usm::model::Model;
 use usm::record::{read_messages, McapSummary, RunStatus};
 use usm::scenario::{FrictionLawName, LoadMode, Scenario};
 use usm::sim::drive::{Excitation, Signal};
+use usm::sim::layer::{TransientFriction, MODE_STICK};
 use usm::sim::{Load, MotorSystem, RunOptions};
 
 fn out(name: &str) -> PathBuf {
@@ -40,20 +41,16 @@ fn active_scenario(law: FrictionLawName) -> Scenario {
 
 #[test]
 fn energy_balance_closes_for_each_friction_law() {
-    for law in [
-        FrictionLawName::Smoothed,
-        FrictionLawName::Coulomb,
-        FrictionLawName::Slip,
+    for (law, mu_static) in [
+        (FrictionLawName::Smoothed, 0.2),
+        (FrictionLawName::Coulomb, 0.2),
+        (FrictionLawName::Coulomb, 0.3),
+        (FrictionLawName::Slip, 0.2),
     ] {
         let mut sc = active_scenario(law);
-        // Coulomb's stick/slip kinks (continuous stress, kinked rate) cost the
-        // Runge-Kutta pair its order at each switch: a tighter tolerance keeps
-        // the integration error of the balance below 1e-6.
-        if law == FrictionLawName::Coulomb {
-            sc.simulation.relative_tolerance = 1e-8;
-        }
+        sc.friction.mu_static = mu_static;
         let model = Model::build(&sc).unwrap();
-        let path = out(&format!("balance-{law:?}.mcap"));
+        let path = out(&format!("balance-{law:?}-{mu_static}.mcap"));
         let summary = usm::sim::run(&model, &options(&model, 1.0e-4), &path).unwrap();
         assert_eq!(summary.status, "completed");
         // Electrical input = change of stored energy (layer included) +
@@ -323,5 +320,157 @@ fn reversed_phase_mirrors_the_motion() {
     assert!(
         *a.last().unwrap() > 0.0,
         "forward wave drives the rotor forward"
+    );
+}
+
+/// (time, fired points, state before the switch, state after)
+type Switch = (f64, Vec<usize>, Vec<f64>, Vec<f64>);
+
+/// States at the sampling grid and the located events of one integration.
+#[derive(Default)]
+struct Trace {
+    samples: Vec<(f64, Vec<f64>)>,
+    events: Vec<Switch>,
+}
+
+impl usm::integrate::Observer for Trace {
+    fn on_sample(&mut self, t: f64, y: &[f64]) {
+        self.samples.push((t, y.to_vec()));
+    }
+    fn on_event(&mut self, e: &usm::integrate::EventReport<'_>) {
+        self.events.push((
+            e.t,
+            e.fired.to_vec(),
+            e.state_before.to_vec(),
+            e.state_after.to_vec(),
+        ));
+    }
+}
+
+fn trace(
+    model: &Model,
+    friction: Option<TransientFriction>,
+    duration_s: f64,
+) -> (MotorSystem<'_>, Trace) {
+    let (exc, load) = usm::sim::system::drive_from_scenario(&model.scenario);
+    let mut sys = match friction {
+        Some(f) => MotorSystem::with_friction(model, exc, load, 96, f).unwrap(),
+        None => MotorSystem::new(model, exc, load, 96).unwrap(),
+    };
+    let o = options(model, duration_s);
+    let settings = usm::sim::integrator_settings(model, &sys.layout, &o);
+    let mut integ = Integrator::new(settings);
+    let mut tr = Trace::default();
+    let y0 = sys.initial_state();
+    integ
+        .integrate(&mut sys, 0.0, &y0, duration_s, &mut tr)
+        .unwrap();
+    (sys, tr)
+}
+
+/// Switched Coulomb (mu_s = 0.3 > mu_k = 0.2): every located switch sits on
+/// its switching surface, and between switches every point obeys its mode:
+/// sticking points inside the static cone |tau| <= mu_s p, slipping points
+/// with the slip speed in their direction (seed eqs. 3.42, 3.46 per point).
+#[test]
+fn coulomb_point_switches_are_located_on_their_surfaces() {
+    let mut sc = active_scenario(FrictionLawName::Coulomb);
+    sc.friction.mu_static = 0.3;
+    let model = Model::build(&sc).unwrap();
+    let (mut sys, tr) = trace(&model, None, 1.0e-4);
+    let l = sys.layout;
+    assert_eq!(l.modes, l.points);
+    assert!(tr.events.len() > 20, "{} switch events", tr.events.len());
+    // Scales: the static pressure and a surface speed of 0.1 m/s.
+    let p_scale = sys.layer.normal_stiffness_n_m3 * sys.layer.precompression_m;
+    let v_scale = 0.1;
+    let mut dy = vec![0.0; l.dim()];
+    let (mut sticks, mut slips) = (0, 0);
+    for (t, fired, before, after) in &tr.events {
+        sys.evaluate(*t, before, &mut dy);
+        for &i in fired {
+            let mode = before[l.modes().start + i];
+            let (p, tau, w) = (
+                sys.ws.point_pressure_pa[i],
+                sys.ws.point_stick_stress_pa[i],
+                sys.ws.point_slip_m_s[i],
+            );
+            // The dense output carries the integration error (rtol 1e-7):
+            // the switching functions vanish to that level of their scales.
+            if mode == MODE_STICK {
+                assert!(
+                    (0.3 * p - tau.abs()).abs() < 1e-6 * 0.3 * p_scale,
+                    "t {t} point {i}: {p} {tau}"
+                );
+                assert_eq!(after[l.modes().start + i], tau.signum());
+                slips += 1;
+            } else {
+                assert!(w.abs() < 1e-6 * v_scale, "t {t} point {i}: slip speed {w}");
+                if p > 0.0 {
+                    assert_eq!(after[l.modes().start + i], MODE_STICK);
+                    sticks += 1;
+                }
+            }
+        }
+    }
+    assert!(sticks > 0 && slips > 0, "stick {sticks}, slip {slips}");
+    for (t, y) in &tr.samples {
+        sys.evaluate(*t, y, &mut dy);
+        for i in 0..l.points {
+            let mode = y[l.modes().start + i];
+            let (p, tau, w) = (
+                sys.ws.point_pressure_pa[i],
+                sys.ws.point_stick_stress_pa[i],
+                sys.ws.point_slip_m_s[i],
+            );
+            if mode == MODE_STICK && p > 0.0 {
+                assert!(
+                    tau.abs() <= 0.3 * p + 1e-6 * 0.3 * p_scale,
+                    "t {t} point {i} outside the cone"
+                );
+            } else if mode != MODE_STICK {
+                assert!(
+                    mode * w >= -1e-6 * v_scale,
+                    "t {t} point {i}: slips against its direction ({w})"
+                );
+            }
+        }
+    }
+}
+
+/// Two formulations of Coulomb with equal coefficients agree: the per-point
+/// modes with located switches (what `usm run` uses) and the continuous clamp
+/// `tau = clamp(tau_stick, -mu p, mu p)`, which needs no events. The
+/// tangential resultant agrees at every sample to the integration error
+/// (rtol 1e-8; measured 5e-6 of mu N): asserted to 1e-4 of mu N.
+#[test]
+fn switched_coulomb_agrees_with_the_continuous_clamp() {
+    let mut sc = active_scenario(FrictionLawName::Coulomb);
+    sc.simulation.relative_tolerance = 1e-8;
+    let model = Model::build(&sc).unwrap();
+    let (mut sw, tr_sw) = trace(&model, None, 1.0e-4);
+    let (mut cl, tr_cl) = trace(&model, Some(TransientFriction::Coulomb { mu: 0.2 }), 1.0e-4);
+    assert_eq!(cl.layout.modes, 0);
+    assert!(!tr_sw.events.is_empty() && tr_cl.events.is_empty());
+    let mu_n = 0.2 * model.model_preload_n;
+    let mut dy = vec![0.0; sw.layout.dim()];
+    let mut dy2 = vec![0.0; cl.layout.dim()];
+    let mut worst: f64 = 0.0;
+    let mut peak: f64 = 0.0;
+    for ((t, a), (t2, b)) in tr_sw.samples.iter().zip(&tr_cl.samples) {
+        assert_eq!(t, t2);
+        sw.evaluate(*t, a, &mut dy);
+        cl.evaluate(*t, b, &mut dy2);
+        let (fa, fb) = (sw.ws.tangential_resultant_n, cl.ws.tangential_resultant_n);
+        worst = worst.max((fa - fb).abs());
+        peak = peak.max(fa.abs());
+    }
+    assert!(
+        peak > 0.05 * mu_n,
+        "the contact slipped: peak {peak} of mu N {mu_n}"
+    );
+    assert!(
+        worst < 1e-4 * mu_n,
+        "formulations differ by {worst} N (mu N = {mu_n} N)"
     );
 }

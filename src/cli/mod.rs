@@ -393,6 +393,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 s.accepted_steps, s.rejected_steps
             );
             println!("  topology events       {:10}", s.topology_events);
+            println!("  point switch events   {:10}", s.point_switch_events);
             println!("  peak memory           {:10.1} MB", peak_kb / 1024.0);
             Ok(())
         }
@@ -523,6 +524,7 @@ fn print_summary(s: &crate::sim::RunSummary) {
     println!("  output power        {:10.3} W", s.mean_output_power_w);
     println!("  efficiency          {:10.2} %", 100.0 * s.efficiency);
     println!("  topology events     {:10}", s.topology_events);
+    println!("  point switch events {:10}", s.point_switch_events);
     println!(
         "  steps               {:10} accepted, {} rejected, {} rhs evaluations",
         s.accepted_steps, s.rejected_steps, s.rhs_evaluations

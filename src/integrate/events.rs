@@ -36,6 +36,10 @@ pub(crate) struct EventWork {
     candidates: Vec<usize>,
     /// Events firing at the located time (valid after `scan_step` returned Some).
     pub fired: Vec<usize>,
+    /// Events whose root is the last restart point (they fired there, or the
+    /// call started afresh): only these are silenced in the quiet window, so
+    /// another event crossing just after a restart still fires.
+    pub quiet: Vec<bool>,
     y_probe: Vec<f64>,
 }
 
@@ -51,6 +55,7 @@ impl EventWork {
             g.resize(m, 0.0);
         }
         self.excluded.resize(m, false);
+        self.quiet.resize(m, true);
         self.candidates.clear();
         self.candidates.reserve(m);
         self.fired.clear();
@@ -218,7 +223,7 @@ fn locate_in_subinterval<S: OdeSystem + ?Sized>(
     work.candidates.clear();
     for i in 0..m {
         let left_sign = sign(work.g_left[i]);
-        let quiet = quiet_probe && flipped(work.g_left[i], work.g_probe[i]);
+        let quiet = quiet_probe && work.quiet[i] && flipped(work.g_left[i], work.g_probe[i]);
         work.excluded[i] =
             left_sign == 0 || quiet || !direction_allows(system.event_direction(i), left_sign);
         if !work.excluded[i] && flipped(work.g_left[i], work.g_right[i]) {

@@ -700,6 +700,7 @@ impl Integrator {
         };
         if !continuing {
             self.quiet_until = t0 + self.event_tolerance(t0, h);
+            self.events.quiet.iter_mut().for_each(|q| *q = true);
         }
 
         self.next_sample = first_sample_index(&self.settings.sampling, t0, self.next_sample);
@@ -990,6 +991,10 @@ impl Integrator {
             self.y.copy_from_slice(&self.y_event);
             self.t = t_event;
             let fired = &self.events.fired;
+            self.events.quiet.iter_mut().for_each(|q| *q = false);
+            for &i in fired {
+                self.events.quiet[i] = true;
+            }
             let action = system.handle_event(t_event, &mut self.y, fired);
             for &i in fired {
                 self.stats.events[i] += 1;

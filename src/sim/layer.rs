@@ -34,7 +34,14 @@ pub enum TransientFriction {
     Smoothed { mu0: f64, a: f64, alpha: f64 },
     /// `mu sign(V0)`, V0 the surfaces' relative speed without the layer's shear rate.
     Slip { mu: f64 },
+    /// Coulomb with a static coefficient above the kinetic one: each point
+    /// carries its mode (stick, or slip in a direction) in the state, and its
+    /// switches are located events (see [`LayerModel::evaluate_with_modes`]).
+    CoulombSwitched { mu_static: f64, mu_kinetic: f64 },
 }
+
+/// Point mode values of [`TransientFriction::CoulombSwitched`] as stored in the state.
+pub const MODE_STICK: f64 = 0.0;
 
 impl TransientFriction {
     /// Friction coefficient of the smoothed law.
@@ -205,6 +212,8 @@ pub struct LayerWorkspace {
     pub point_stress_pa: Vec<f64>,
     pub point_rate_m_s: Vec<f64>,
     pub point_slip_m_s: Vec<f64>,
+    /// Stick stress `k_T (u + theta V0)` of every point (switched Coulomb only).
+    pub point_stick_stress_pa: Vec<f64>,
     /// Per point: 0 free, 1 stick, 2 slip (Coulomb) or contact (other laws).
     pub point_state: Vec<u8>,
     pub contact_points: usize,
@@ -290,6 +299,7 @@ impl LayerModel {
             point_stress_pa: vec![0.0; self.points],
             point_rate_m_s: vec![0.0; self.points],
             point_slip_m_s: vec![0.0; self.points],
+            point_stick_stress_pa: vec![0.0; self.points],
             point_state: vec![0; self.points],
             contact_points: 0,
             stick_points: 0,
@@ -401,6 +411,7 @@ impl LayerModel {
         (b, eb, pb): (f64, f64, f64),
         bounds: (f64, f64),
         depth: u32,
+        budget: &mut u32,
         out: &mut Vec<(f64, bool)>,
     ) {
         let (fa, fb) = (ea.min(pa), eb.min(pb));
@@ -416,13 +427,34 @@ impl LayerModel {
             // Out at both ends: can it rise above 0 inside?
             (ea.max(eb) + bounds.0 * w2).min(pa.max(pb) + bounds.1 * w2) > 0.0
         };
-        if !possible || depth >= 48 || b - a <= 1e-13 * self.length_m {
+        // Near a tangency the halving goes deep along one path; the budget
+        // only stops a pathological (non-finite) state from exploring a tree.
+        if !possible || depth >= 48 || *budget == 0 || b - a <= 1e-13 * self.length_m {
             return;
         }
+        *budget -= 1;
         let m = 0.5 * (a + b);
         let (em, pm) = self.normal_pair(ws, cd, m);
-        self.scan_cell(ws, cd, (a, ea, pa), (m, em, pm), bounds, depth + 1, out);
-        self.scan_cell(ws, cd, (m, em, pm), (b, eb, pb), bounds, depth + 1, out);
+        self.scan_cell(
+            ws,
+            cd,
+            (a, ea, pa),
+            (m, em, pm),
+            bounds,
+            depth + 1,
+            budget,
+            out,
+        );
+        self.scan_cell(
+            ws,
+            cd,
+            (m, em, pm),
+            (b, eb, pb),
+            bounds,
+            depth + 1,
+            budget,
+            out,
+        );
     }
 
     /// Finds the contact zones (exact edges) into `ws.zones`: the grid
@@ -448,10 +480,11 @@ impl LayerModel {
         let bounds = self.curvature_bounds(ws, cd);
         let mut crossings = std::mem::take(&mut ws.crossings);
         crossings.clear();
+        let mut budget = 64 * g as u32;
         for k in 0..g {
             let lo = (k as f64 * h, ws.grid_e[k], ws.grid_p[k]);
             let hi = ((k + 1) as f64 * h, ws.grid_e[k + 1], ws.grid_p[k + 1]);
-            self.scan_cell(ws, cd, lo, hi, bounds, 0, &mut crossings);
+            self.scan_cell(ws, cd, lo, hi, bounds, 0, &mut budget, &mut crossings);
         }
         let inside_at_zero = ws.grid_e[0].min(ws.grid_p[0]) > 0.0;
         let mut current_start: Option<(f64, EdgeKind)> = None;
@@ -608,6 +641,21 @@ impl LayerModel {
     /// Full evaluation: zones, normal integrals, point pressures, point
     /// friction (each point's shear rate in `ws.point_rate_m_s`), forces and powers.
     pub fn evaluate(&self, f: &Fields, shear: &[f64], ws: &mut LayerWorkspace) {
+        self.evaluate_with_modes(f, shear, &[], ws);
+    }
+
+    /// [`LayerModel::evaluate`] with the point modes of the switched Coulomb
+    /// law (`MODE_STICK`, or the slip direction `+1.0` / `-1.0`; ignored by
+    /// the other laws). Free points (`p <= 0`) carry no stress whatever
+    /// their mode; their slip speed `V0 + u/theta` is still computed, so a
+    /// slip direction can follow it while the point is free.
+    pub fn evaluate_with_modes(
+        &self,
+        f: &Fields,
+        shear: &[f64],
+        modes: &[f64],
+        ws: &mut LayerWorkspace,
+    ) {
         self.find_zones(f, ws);
         let ns = f.stator_q.len();
         let nr = f.rotor_q.len();
@@ -751,8 +799,27 @@ impl LayerModel {
         rotate(f.rotor_v, &ws.rot, &mut ws.rot_vr);
         rotate(f.rotor_q, &ws.rot, &mut ws.rot_qr);
         ws.acc_stator.iter_mut().for_each(|v| *v = (0.0, 0.0));
+        let switched = matches!(self.friction, TransientFriction::CoulombSwitched { .. });
         for (i, &u) in shear.iter().enumerate() {
             let p = ws.point_pressure_pa[i].max(0.0);
+            if switched {
+                let t = &self.point_rows;
+                let d1row = TrigRows::row(&t.d1, t.width, i);
+                let vs1 = dot_tail(&ws.rot_vs[..ns], d1row);
+                let vr1 = dot_tail(&ws.rot_vr[..nr], d1row);
+                let wr2 = dot_tail(&ws.rot_qr[..nr], TrigRows::row(&t.d2, t.width, i));
+                let v0 = -a_s * vs1 - cd - b_r * (vr1 + cd * wr2);
+                ws.point_stick_stress_pa[i] = kt * (u + theta * v0);
+                if p <= 0.0 {
+                    let rate = -u / theta;
+                    ws.point_rate_m_s[i] = rate;
+                    ws.point_stress_pa[i] = 0.0;
+                    ws.point_slip_m_s[i] = v0 - rate;
+                    ws.point_state[i] = 0;
+                    ws.shear_viscous_power_w += s * delta * kt * theta * rate * rate;
+                    continue;
+                }
+            }
             if p <= 0.0 {
                 let rate = -u / theta;
                 ws.point_rate_m_s[i] = rate;
@@ -770,7 +837,19 @@ impl LayerModel {
             let wr2 = dot_tail(&ws.rot_qr[..nr], TrigRows::row(&t.d2, t.width, i));
             let row = TrigRows::row(&t.value, t.width, i);
             let v0 = -a_s * vs1 - cd - b_r * (vr1 + cd * wr2);
-            let (tau, rate, stick) = self.point_friction(u, p, v0, ws.point_rate_m_s[i]);
+            ws.point_stick_stress_pa[i] = kt * (u + theta * v0);
+            let (tau, rate, stick) = match self.friction {
+                TransientFriction::CoulombSwitched { mu_kinetic, .. } => {
+                    let mode = modes.get(i).copied().unwrap_or(MODE_STICK);
+                    if mode == MODE_STICK {
+                        (ws.point_stick_stress_pa[i], v0, true)
+                    } else {
+                        let tau = mode.signum() * mu_kinetic * p;
+                        (tau, (tau / kt - u) / theta, false)
+                    }
+                }
+                _ => self.point_friction(u, p, v0, ws.point_rate_m_s[i]),
+            };
             if stick {
                 ws.stick_points += 1;
             }
@@ -823,6 +902,9 @@ impl LayerModel {
                     let tau = limit.copysign(tau_stick);
                     (tau, (tau / kt - u) / theta, false)
                 }
+            }
+            TransientFriction::CoulombSwitched { .. } => {
+                unreachable!("switched Coulomb points are evaluated with their modes")
             }
             TransientFriction::Slip { mu } => {
                 // sign(V0), made Lipschitz over |V0| < SLIP_SIGN_WIDTH_M_S: the

@@ -54,6 +54,8 @@ pub struct RunSummary {
     pub mean_output_power_w: f64,
     pub efficiency: f64,
     pub topology_events: u64,
+    /// Located stick/slip switches of single layer points (switched Coulomb).
+    pub point_switch_events: u64,
     pub accepted_steps: u64,
     pub rejected_steps: u64,
     pub rhs_evaluations: u64,
@@ -329,6 +331,10 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     for i in layout.shear() {
         atol[i] = 1e-13;
     }
+    // Point modes are constant between events (derivative zero).
+    for i in layout.modes() {
+        atol[i] = 1.0;
+    }
     // Energies of the model strip are micro- to millijoules; the accumulators
     // must resolve the balance to 1e-6 of the input from the first period on.
     for i in layout.energy() {
@@ -522,6 +528,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         mean_output_power_w: p_out,
         efficiency: if p_in > 0.0 { p_out / p_in } else { 0.0 },
         topology_events: events,
+        point_switch_events: stats.total_events(),
         accepted_steps: stats.accepted_steps,
         rejected_steps: stats.rejected_steps,
         rhs_evaluations: stats.rhs_evaluations,

@@ -1,7 +1,10 @@
 //! The motor as an ODE system: state layout, right-hand side, energies, observables.
 //!
 //! State (deviation from the static preloaded equilibrium):
-//! `[q_s | q_r | v_s | v_r | c | c_dot | u_1..u_P | energy accumulators]`.
+//! `[q_s | q_r | v_s | v_r | c | c_dot | u_1..u_P | modes | energy accumulators]`,
+//! the modes (stick 0, slip direction +-1 per layer point) only with the
+//! switched Coulomb law: they are constant between located events, so the
+//! sampled states carry the modes they were computed with.
 //! The accumulators integrate the electrical input, each loss mechanism and
 //! the output work, so the power balance can be checked against the stored
 //! energy computed from the state.
@@ -10,8 +13,8 @@ use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use serde::Serialize;
 
 use super::drive::{Excitation, Signal, Voltages};
-use super::layer::{Fields, LayerModel, LayerWorkspace, TransientFriction, Zone};
-use crate::integrate::OdeSystem;
+use super::layer::{Fields, LayerModel, LayerWorkspace, TransientFriction, Zone, MODE_STICK};
+use crate::integrate::{Direction, EventAction, OdeSystem};
 use crate::model::{FourierBasis, Model};
 use crate::scenario::{FrictionLawName, LoadMode, Quantity, Scenario, ScenarioError};
 
@@ -33,6 +36,8 @@ pub struct Layout {
     pub ns: usize,
     pub nr: usize,
     pub points: usize,
+    /// Point modes in the state: `points` with the switched Coulomb law, else 0.
+    pub modes: usize,
 }
 
 impl Layout {
@@ -60,14 +65,22 @@ impl Layout {
         let o = self.c() + 2;
         o..o + self.points
     }
-    pub fn energy(&self) -> std::ops::Range<usize> {
+    pub fn modes(&self) -> std::ops::Range<usize> {
         let o = self.c() + 2 + self.points;
+        o..o + self.modes
+    }
+    pub fn energy(&self) -> std::ops::Range<usize> {
+        let o = self.c() + 2 + self.points + self.modes;
         o..o + ENERGY_NAMES.len()
     }
     pub fn dim(&self) -> usize {
         self.energy().end
     }
 }
+
+/// Relative margin of the static over the kinetic coefficient when a
+/// scenario gives them equal (see [`transient_friction`]).
+pub const EQUAL_COEFFICIENT_MARGIN: f64 = 1e-9;
 
 /// Rotor loading in time.
 #[derive(Debug, Clone)]
@@ -104,19 +117,19 @@ pub struct MotorSystem<'m> {
 pub fn transient_friction(scenario: &Scenario) -> Result<TransientFriction, ScenarioError> {
     let f = &scenario.friction;
     Ok(match f.law {
-        FrictionLawName::Coulomb => {
-            if f.mu_static != f.mu_kinetic {
-                return Err(ScenarioError::field(
-                    "friction.mu_static",
-                    f.mu_static,
-                    &format!(
-                        "equal to friction.mu_kinetic = {} in the transient simulator (different static and kinetic coefficients are not yet supported there)",
-                        f.mu_kinetic
-                    ),
-                ));
-            }
-            TransientFriction::Coulomb { mu: f.mu_kinetic }
-        }
+        // Coulomb is integrated with per-point modes and located switches
+        // (frozen modes keep every Runge-Kutta step smooth: measured 2.7x
+        // fewer rhs evaluations than the continuous clamp, whose kinks the
+        // step control has to find). Equal coefficients get a static
+        // threshold 1e-9 above the kinetic one, so a point that just stuck
+        // does not restart exactly on its stick/slip surface (g = 0); the
+        // threshold shift moves a switch by ~1e-9 of the stress's time scale.
+        FrictionLawName::Coulomb => TransientFriction::CoulombSwitched {
+            mu_static: f
+                .mu_static
+                .max(f.mu_kinetic * (1.0 + EQUAL_COEFFICIENT_MARGIN)),
+            mu_kinetic: f.mu_kinetic,
+        },
         FrictionLawName::Smoothed => TransientFriction::Smoothed {
             mu0: f.mu0,
             a: f.a_s2_m2,
@@ -133,6 +146,19 @@ impl<'m> MotorSystem<'m> {
         load: Load,
         points: usize,
     ) -> Result<Self, ScenarioError> {
+        let friction = transient_friction(&model.scenario)?;
+        Self::with_friction(model, excitation, load, points, friction)
+    }
+
+    /// As [`MotorSystem::new`] with a given transient friction law (for
+    /// example the continuous Coulomb clamp, to compare formulations).
+    pub fn with_friction(
+        model: &'m Model,
+        excitation: Excitation,
+        load: Load,
+        points: usize,
+        friction: TransientFriction,
+    ) -> Result<Self, ScenarioError> {
         if model.layer.relaxation_time_s <= 0.0 {
             return Err(ScenarioError::field(
                 "motor.layer_relaxation_time_s",
@@ -140,7 +166,6 @@ impl<'m> MotorSystem<'m> {
                 "> 0 for the transient simulator (its shear state relaxes with it)",
             ));
         }
-        let friction = transient_friction(&model.scenario)?;
         let sb = &model.stator_basis;
         let rb = &model.rotor_basis;
         let layer = LayerModel::new(
@@ -156,10 +181,12 @@ impl<'m> MotorSystem<'m> {
             friction,
             sb.harmonics.max(rb.harmonics),
         );
+        let switched = matches!(friction, TransientFriction::CoulombSwitched { .. });
         let layout = Layout {
             ns: sb.dim(),
             nr: rb.dim(),
             points,
+            modes: if switched { points } else { 0 },
         };
         let mut ws = layer.workspace(sb.dim(), rb.dim());
         let zs = vec![0.0; sb.dim()];
@@ -209,9 +236,15 @@ impl<'m> MotorSystem<'m> {
         })
     }
 
-    /// Initial state: the static equilibrium (all deviations zero, rotor at rest).
+    /// Initial state: the static equilibrium (all deviations zero, rotor at
+    /// rest, every layer point sticking: mode 0).
     pub fn initial_state(&self) -> Vec<f64> {
         vec![0.0; self.layout.dim()]
+    }
+
+    /// Whether the layer points switch by located events (switched Coulomb).
+    pub fn has_point_modes(&self) -> bool {
+        self.layout.modes > 0
     }
 
     /// Rotor speed in the model's x-convention from a speed in rpm (motor convention).
@@ -298,7 +331,8 @@ impl<'m> MotorSystem<'m> {
         let volts = self.excitation.at(t);
         let cd = self.rotor_speed(t, y);
         let f = self.fields(y, cd);
-        self.layer.evaluate(&f, &y[l.shear()], &mut self.ws);
+        self.layer
+            .evaluate_with_modes(&f, &y[l.shear()], &y[l.modes()], &mut self.ws);
 
         // Stator: M a = f_A V_A + f_B V_B + (Q - Q0) - D v - K q.
         let ms = &model.stator_matrices;
@@ -350,6 +384,7 @@ impl<'m> MotorSystem<'m> {
         dydt[l.c()] = cd;
         dydt[l.cd()] = cdd;
         dydt[l.shear()].copy_from_slice(&self.ws.point_rate_m_s);
+        dydt[l.modes()].iter_mut().for_each(|v| *v = 0.0);
 
         // Powers.
         let (ia, ib) = self.currents(&volts, vs);
@@ -436,6 +471,68 @@ impl OdeSystem for MotorSystem<'_> {
 
     fn has_signature(&self) -> bool {
         true
+    }
+
+    /// Switched Coulomb: one event function per layer point, falling through
+    /// zero at its switch. Sticking: `mu_s p - |tau_stick|` (the stick stress
+    /// reaches the static limit, or the point leaves contact); slipping in
+    /// direction `d`: `d w`, `w` the slip speed (the surfaces come to relative rest).
+    fn event_count(&self) -> usize {
+        self.layout.modes
+    }
+
+    fn events(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
+        let mu_static = match self.layer.friction {
+            TransientFriction::CoulombSwitched { mu_static, .. } => mu_static,
+            _ => return,
+        };
+        let l = self.layout;
+        let cd = self.rotor_speed(t, y);
+        let f = self.fields(y, cd);
+        self.layer
+            .evaluate_with_modes(&f, &y[l.shear()], &y[l.modes()], &mut self.ws);
+        let ws = &self.ws;
+        for (i, (gi, &mode)) in g.iter_mut().zip(&y[l.modes()]).enumerate() {
+            *gi = if mode == MODE_STICK {
+                mu_static * ws.point_pressure_pa[i] - ws.point_stick_stress_pa[i].abs()
+            } else {
+                mode * ws.point_slip_m_s[i]
+            };
+        }
+    }
+
+    fn event_direction(&self, _i: usize) -> Direction {
+        Direction::Falling
+    }
+
+    /// Stick -> slip in the direction of the stick stress; slip -> stick
+    /// where the point is in contact (the stress `mu_k p` is then inside the
+    /// static cone); a free point's slip direction follows its slip speed.
+    fn handle_event(&mut self, t: f64, y: &mut [f64], fired: &[usize]) -> EventAction {
+        let l = self.layout;
+        let cd = self.rotor_speed(t, y);
+        {
+            let f = self.fields(y, cd);
+            self.layer
+                .evaluate_with_modes(&f, &y[l.shear()], &y[l.modes()], &mut self.ws);
+        }
+        let o = l.modes().start;
+        for &i in fired {
+            let mode = y[o + i];
+            y[o + i] = if mode == MODE_STICK {
+                let tau = self.ws.point_stick_stress_pa[i];
+                if tau >= 0.0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            } else if self.ws.point_pressure_pa[i] > 0.0 {
+                MODE_STICK
+            } else {
+                -mode
+            };
+        }
+        EventAction::Continue
     }
 
     /// The contact topology: zone count and full contact. Its changes are

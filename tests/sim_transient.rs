@@ -8,7 +8,7 @@ use usm::integrate::{Integrator, Method, Settings};
 use usm::model::Model;
 use usm::record::{read_messages, McapSummary, RunStatus};
 use usm::scenario::{FrictionLawName, LoadMode, Scenario};
-use usm::sim::drive::{Excitation, Signal};
+use usm::sim::drive::{DriveWaveform, Excitation, Signal};
 use usm::sim::{Load, MotorSystem, RunOptions};
 
 fn out(name: &str) -> PathBuf {
@@ -127,6 +127,7 @@ fn perturbation_at_rest_decays() {
         voltage_b_v: Signal::constant(0.0),
         phase_deg: Signal::constant(0.0),
         start_phase_rad: 0.0,
+        waveform: DriveWaveform::Sine,
     };
     let mut system =
         MotorSystem::new(&model, excitation, Load::Torque(Signal::constant(0.0)), 96).unwrap();

@@ -111,10 +111,13 @@ impl Default for ModelSection {
 pub enum Waveform {
     #[default]
     Sine,
+    /// Band-limited square wave of the same amplitude, phase and frequency:
+    /// the odd harmonics up to `square_harmonics`, amplitudes `4/(pi n)`.
     Square,
 }
 
-/// `[excitation]`: `V_A = voltage_a_v sin(Omega t)`, `V_B = voltage_b_v cos(Omega t + phase)`.
+/// `[excitation]`: `V_A = voltage_a_v sin(Omega t)`, `V_B = voltage_b_v cos(Omega t + phase)`,
+/// or their band-limited square waves.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExcitationSection {
@@ -125,6 +128,8 @@ pub struct ExcitationSection {
     /// Phase `Omega t` at t = 0 (the switch-on instant).
     pub start_phase_deg: f64,
     pub waveform: Waveform,
+    /// Highest odd harmonic of the square wave (odd, >= 1); ignored for `sine`.
+    pub square_harmonics: u32,
 }
 
 impl Default for ExcitationSection {
@@ -136,6 +141,7 @@ impl Default for ExcitationSection {
             phase_deg: 0.0,
             start_phase_deg: 0.0,
             waveform: Waveform::Sine,
+            square_harmonics: 9,
         }
     }
 }
@@ -266,6 +272,9 @@ pub enum Quantity {
     PhaseDeg,
     LoadTorqueNm,
     SpeedRpm,
+    /// Axial preload (N, full ring, > 0): the disc spring's far end moves so that
+    /// the contact carries this force at rest.
+    PreloadN,
 }
 
 /// `[[schedule]]`: from `time_s` on, `quantity` goes linearly to `value`
@@ -485,6 +494,13 @@ impl Scenario {
         check("excitation.voltage_b_v", e.voltage_b_v, Rule::NonNegative)?;
         check_finite("excitation.phase_deg", e.phase_deg)?;
         check_finite("excitation.start_phase_deg", e.start_phase_deg)?;
+        if e.square_harmonics % 2 == 0 {
+            return Err(ScenarioError::field(
+                "excitation.square_harmonics",
+                e.square_harmonics,
+                "an odd integer >= 1 (the highest odd harmonic of the square wave)",
+            ));
+        }
         check("preload.force_n", self.preload.force_n, Rule::Positive)?;
         check_finite("load.torque_nm", self.load.torque_nm)?;
         check_finite("load.speed_rpm", self.load.speed_rpm)?;
@@ -539,12 +555,16 @@ impl Scenario {
                 Rule::NonNegative,
             )?;
             check_finite(&format!("schedule[{i}].value"), e.value)?;
-            let positive = matches!(e.quantity, Quantity::FrequencyHz);
-            if positive && e.value <= 0.0 {
+            let positive = match e.quantity {
+                Quantity::FrequencyHz => Some("frequency_hz"),
+                Quantity::PreloadN => Some("preload_n"),
+                _ => None,
+            };
+            if let Some(name) = positive.filter(|_| e.value <= 0.0) {
                 return Err(ScenarioError::field(
                     &format!("schedule[{i}].value"),
                     e.value,
-                    "> 0 for frequency_hz",
+                    &format!("> 0 for {name}"),
                 ));
             }
             let wrong_mode = match e.quantity {

@@ -9,7 +9,9 @@ use std::time::Instant;
 use serde::Serialize;
 use serde_json::json;
 
-use super::system::{drive_from_scenario, MotorSystem, ENERGY_NAMES};
+use super::system::{
+    drive_from_scenario, energy_balance_residual, energy_supplied_scale, MotorSystem, ENERGY_NAMES,
+};
 use crate::integrate::{Integrator, Method, Observer, Settings, Tolerance};
 use crate::model::{FourierBasis, Model};
 use crate::record::{ChannelId, Recorder, RecorderOptions, RunStatus};
@@ -56,7 +58,7 @@ pub struct RunSummary {
     pub accepted_steps: u64,
     pub rejected_steps: u64,
     pub rhs_evaluations: u64,
-    /// Energy balance residual / input energy over the run.
+    /// Energy balance residual / energy supplied (input and preload work) at the last sample.
     pub energy_balance_residual: f64,
     pub samples: u64,
     pub output: String,
@@ -342,6 +344,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     let stored0 = system.stored_energy(0.0, &y);
     let mut prev_states = Vec::new();
     let mut last_speed = 0.0;
+    let breakpoints = system.schedule_breakpoints();
     while t < options.duration_s {
         if INTERRUPTED.load(Ordering::SeqCst) {
             status = RunStatus::Interrupted {
@@ -349,7 +352,14 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             };
             break;
         }
-        let t_end = (t + segment).min(options.duration_s);
+        let mut t_end = (t + segment).min(options.duration_s);
+        // A schedule step or kink ends the segment just before it (every stage
+        // sees the values before it) and the next one starts at it.
+        let mut t_next = t_end;
+        if let Some(&b) = breakpoints.iter().find(|&&b| b > t && b <= t_end) {
+            t_end = f64::from_bits(b.to_bits() - 1).max(t);
+            t_next = b;
+        }
         buffer.times.clear();
         buffer.states.clear();
         let result = integrator.integrate(&mut system, t, &y, t_end, &mut buffer);
@@ -388,7 +398,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         }
         match result {
             Ok(_) => {
-                t = t_end;
+                t = t_next;
                 y.copy_from_slice(integrator.state());
             }
             Err(e) => {
@@ -559,7 +569,7 @@ fn write_sample(
     .map_err(e)?;
     let acc = &y[l.energy()];
     let stored = system.stored_energy(t, y) - stored0;
-    let residual = acc[0] - stored - acc[1..].iter().sum::<f64>();
+    let residual = energy_balance_residual(acc, stored);
     let mut energy = serde_json::Map::new();
     for (name, v) in ENERGY_NAMES.iter().zip(acc) {
         energy.insert(name.to_string(), json!(v / frac));
@@ -571,10 +581,7 @@ fn write_sample(
     if t >= 0.8 * duration_s {
         tail.push((t, speed_rpm, torque_nm, p[0] / frac, p_out));
     }
-    let rel = if acc[0].abs() > 0.0 {
-        residual / acc[0].abs()
-    } else {
-        0.0
-    };
+    let scale = energy_supplied_scale(acc);
+    let rel = if scale > 0.0 { residual / scale } else { 0.0 };
     Ok((zones, rel, speed_rpm))
 }

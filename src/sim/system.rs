@@ -2,21 +2,23 @@
 //!
 //! State (deviation from the static preloaded equilibrium):
 //! `[q_s | q_r | v_s | v_r | c | c_dot | u_1..u_P | energy accumulators]`.
-//! The accumulators integrate the electrical input, each loss mechanism and
-//! the output work, so the power balance can be checked against the stored
-//! energy computed from the state.
+//! The accumulators integrate the electrical input, each loss mechanism, the
+//! output work and the work of a scheduled preload, so the power balance can
+//! be checked against the stored energy computed from the state
+//! ([`energy_balance_residual`]).
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use serde::Serialize;
 
-use super::drive::{Excitation, Signal, Voltages};
+use super::drive::{DriveWaveform, Excitation, Signal, Voltages};
 use super::layer::{Fields, LayerModel, LayerWorkspace, TransientFriction};
 use crate::integrate::OdeSystem;
 use crate::model::{FourierBasis, Model};
-use crate::scenario::{FrictionLawName, LoadMode, Quantity, Scenario, ScenarioError};
+use crate::scenario::{FrictionLawName, LoadMode, Quantity, Scenario, ScenarioError, Waveform};
 
-/// Energy accumulators, in state order.
-pub const ENERGY_NAMES: [&str; 8] = [
+/// Energy accumulators, in state order. `input_j` and `preload_work_j` are
+/// work done on the motor; the others leave it (losses, output work).
+pub const ENERGY_NAMES: [&str; 9] = [
     "input_j",
     "stator_damping_j",
     "rotor_damping_j",
@@ -25,7 +27,36 @@ pub const ENERGY_NAMES: [&str; 8] = [
     "layer_shear_viscous_j",
     "layer_exit_release_j",
     "output_j",
+    "preload_work_j",
 ];
+
+/// Indices in [`ENERGY_NAMES`] of the work done on the motor.
+pub const SUPPLIED_ENERGIES: [usize; 2] = [0, 8];
+
+/// `supplied - stored change - dissipated - output` from the accumulators
+/// (in [`ENERGY_NAMES`] order) and the change of stored energy.
+pub fn energy_balance_residual(accumulators: &[f64], stored_change_j: f64) -> f64 {
+    accumulators
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            if SUPPLIED_ENERGIES.contains(&i) {
+                *e
+            } else {
+                -e
+            }
+        })
+        .sum::<f64>()
+        - stored_change_j
+}
+
+/// Scale of the balance: the magnitudes of the works done on the motor.
+pub fn energy_supplied_scale(accumulators: &[f64]) -> f64 {
+    SUPPLIED_ENERGIES
+        .iter()
+        .map(|&i| accumulators[i].abs())
+        .sum()
+}
 
 /// Index ranges of the state vector.
 #[derive(Debug, Clone, Copy)]
@@ -85,6 +116,11 @@ pub struct MotorSystem<'m> {
     pub excitation: Excitation,
     pub load: Load,
     pub layout: Layout,
+    /// Preload schedule (N, full ring); starts at the model's static preload.
+    pub preload_n: Signal,
+    /// Generalized force on the rotor's constant mode per N of preload above
+    /// the static one (see [`MotorSystem::preload_force`]).
+    preload_force_per_n: f64,
     mass_s: Cholesky<f64, Dyn>,
     mass_r: Cholesky<f64, Dyn>,
     /// Contact forces at the static equilibrium (subtracted: deviation form).
@@ -189,12 +225,25 @@ impl<'m> MotorSystem<'m> {
             .cholesky()
             .ok_or_else(|| ScenarioError::new("rotor mass matrix is not positive definite"))?;
         let radius_m = model.geometry.contact_radius_m;
+        let f0 = model.scenario.preload.force_n;
+        let preload_n = Signal::from_schedule(f0, Quantity::PreloadN, &model.scenario.schedule);
+        // The static solve is linear in the preload: at preload F the disc
+        // spring's far end sits at (F/F0) w_end(F0). Moving it by Delta adds
+        // k_r s L Delta = K_r[0][0] Delta on the rotor's constant mode (basis
+        // function 1), so per N: K_r[0][0] w_end(F0) / F0, written without
+        // w_end (infinite for k_r = 0). Negative: towards the stator.
+        let preload_force_per_n = (model.rotor_matrices.stiffness[(0, 0)]
+            * model.static_state.rotor_q[0]
+            - model.model_preload_n)
+            / f0;
         Ok(Self {
             model,
             layer,
             excitation,
             load,
             layout,
+            preload_n,
+            preload_force_per_n,
             mass_s,
             mass_r,
             static_stator_force,
@@ -229,6 +278,38 @@ impl<'m> MotorSystem<'m> {
             rotor_position_m: y[l.c()],
             rotor_speed_m_s: cd,
         }
+    }
+
+    /// Extra generalized force (N) on the rotor's constant mode from the preload
+    /// schedule at `t`, zero at the static preload. The spring end moves so
+    /// that the contact carries the scheduled preload at rest (the static
+    /// state `Model::build` gives for that preload is an equilibrium); the
+    /// spring keeps its stiffness.
+    pub fn preload_force(&self, t: f64) -> f64 {
+        (self.preload_n.value(t) - self.model.scenario.preload.force_n) * self.preload_force_per_n
+    }
+
+    /// Times where a schedule (voltages, frequency, phase, load, preload) has
+    /// a step or a kink, sorted, without repeats.
+    pub fn schedule_breakpoints(&self) -> Vec<f64> {
+        let x = &self.excitation;
+        let load = match &self.load {
+            Load::Torque(s) | Load::Speed(s) => s,
+        };
+        let mut b: Vec<f64> = [
+            &x.frequency_hz,
+            &x.voltage_a_v,
+            &x.voltage_b_v,
+            &x.phase_deg,
+            load,
+            &self.preload_n,
+        ]
+        .iter()
+        .flat_map(|s| s.breakpoints())
+        .collect();
+        b.sort_by(f64::total_cmp);
+        b.dedup();
+        b
     }
 
     /// Rotor speed at `(t, y)`: prescribed in speed mode, the state otherwise.
@@ -319,8 +400,12 @@ impl<'m> MotorSystem<'m> {
         let mr = &model.rotor_matrices;
         let qr = &y[l.qr()];
         let vr = &y[l.vr()];
+        let preload_force = self.preload_force(t);
         for i in 0..l.nr {
             let mut acc = self.ws.rotor_force[i] - self.static_rotor_force[i];
+            if i == 0 {
+                acc += preload_force;
+            }
             for j in 0..l.nr {
                 acc -= mr.damping[(i, j)] * vr[j] + mr.stiffness[(i, j)] * qr[j];
             }
@@ -374,6 +459,7 @@ impl<'m> MotorSystem<'m> {
             self.ws.shear_viscous_power_w,
             exit,
             output,
+            preload_force * vr[0],
         ];
         dydt[e].copy_from_slice(&powers);
         Diagnostics {
@@ -414,7 +500,8 @@ pub struct Diagnostics {
     pub current_b: f64,
     pub rotor_speed_m_s: f64,
     pub rigid_force_n: f64,
-    pub powers: [f64; 8],
+    /// Powers in [`ENERGY_NAMES`] order (W, model strip).
+    pub powers: [f64; ENERGY_NAMES.len()],
 }
 
 impl OdeSystem for MotorSystem<'_> {
@@ -437,6 +524,12 @@ pub fn drive_from_scenario(scenario: &Scenario) -> (Excitation, Load) {
         voltage_b_v: Signal::from_schedule(e.voltage_b_v, Quantity::VoltageBV, sch),
         phase_deg: Signal::from_schedule(e.phase_deg, Quantity::PhaseDeg, sch),
         start_phase_rad: e.start_phase_deg.to_radians(),
+        waveform: match e.waveform {
+            Waveform::Sine => DriveWaveform::Sine,
+            Waveform::Square => DriveWaveform::Square {
+                max_harmonic: e.square_harmonics,
+            },
+        },
     };
     let load = match scenario.load.mode {
         LoadMode::Torque => Load::Torque(Signal::from_schedule(

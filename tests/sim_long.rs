@@ -7,17 +7,23 @@ use usm::scenario::Scenario;
 use usm::sim::RunOptions;
 
 fn run(sc: &Scenario, name: &str, duration_s: f64) -> Vec<(f64, f64)> {
+    run_with(sc, name, duration_s, "speed_rpm")
+}
+
+fn run_with(sc: &Scenario, name: &str, duration_s: f64, field: &str) -> Vec<(f64, f64)> {
     let model = Model::build(sc).unwrap();
     let mut o = RunOptions::from_model(&model);
     o.duration_s = duration_s;
     o.show_progress = false;
     let path = std::env::temp_dir().join(format!("usm-long-{}-{name}.mcap", std::process::id()));
-    let s = usm::sim::run(&model, &o, &path).unwrap();
-    assert_eq!(s.status, "completed");
+    if !path.exists() {
+        let s = usm::sim::run(&model, &o, &path).unwrap();
+        assert_eq!(s.status, "completed");
+    }
     read_messages(&path, "/rotor/state")
         .unwrap()
         .into_iter()
-        .map(|(t, v)| (t as f64 * 1e-9, v["speed_rpm"].as_f64().unwrap()))
+        .map(|(t, v)| (t as f64 * 1e-9, v[field].as_f64().unwrap()))
         .collect()
 }
 
@@ -58,6 +64,28 @@ fn start_up_turns_and_standing_wave_does_not() {
             w[1] >= w[0] - 1e-3 * w[0].abs(),
             "run-up not monotone: {windows:?}"
         );
+    }
+    // Speed bounds (same run, read back): in every 0.1 ms window the mean
+    // speed stays below the mean of the largest speed at which a layer point
+    // could stick, max_x (a_s w_s_dot' + b_r w_r_dot'). The seed's
+    // rigid-rotor bound (3.55) leaves out the rotor face's own motion
+    // (b_r w_r_dot'); the flexible rotor bends with the stator under the
+    // contact and its face moves against the stator surface, so the rotor
+    // can exceed (3.55): measured and printed, not asserted.
+    let flexible = run_with(&startup, "startup", duration, "flexible_speed_bound_rpm");
+    let rigid = run_with(&startup, "startup", duration, "speed_bound_rpm");
+    for k in 5..20 {
+        let (t0, t1) = (k as f64 * 1e-4, (k + 1) as f64 * 1e-4);
+        let (v, vf, vr) = (
+            mean_speed(&running, t0, t1),
+            mean_speed(&flexible, t0, t1),
+            mean_speed(&rigid, t0, t1),
+        );
+        assert!(
+            v < vf,
+            "window {t0}: speed {v} rpm above the flexible bound {vf}"
+        );
+        println!("window {t0:.1e} s: speed {v:.1} rpm, flexible bound {vf:.1}, rigid bound (3.55) {vr:.1}");
     }
 }
 

@@ -475,3 +475,98 @@ fn switched_coulomb_agrees_with_the_continuous_clamp() {
         "formulations differ by {worst} N (mu N = {mu_n} N)"
     );
 }
+
+/// For a pure forward travelling wave w_s = A cos(k x - Omega t) on the
+/// stator and a rotor at rest, both speed bounds equal the crest speed of
+/// the stator surface a_s k A Omega (seed eq. 3.55), to rounding: the crest
+/// sits on the evaluation grid (t = 0, crest at x = 0).
+#[test]
+fn speed_bounds_of_a_travelling_wave_are_the_crest_speed() {
+    let sc = active_scenario(FrictionLawName::Smoothed);
+    let model = Model::build(&sc).unwrap();
+    let (exc, load) = usm::sim::system::drive_from_scenario(&sc);
+    let sys = MotorSystem::new(&model, exc, load, 96).unwrap();
+    let l = sys.layout;
+    let n = model.geometry.n_waves;
+    let k = 2.0 * std::f64::consts::PI / model.geometry.wavelength_m;
+    let omega = 2.0 * std::f64::consts::PI * sc.excitation.frequency_hz;
+    let amp = 2e-6;
+    let mut y = sys.initial_state();
+    // w = A cos(kx - Omega t): at t = 0 q_cos = A, w_dot = A Omega sin(kx): v_sin = A Omega.
+    y[l.qs().start + usm::model::FourierBasis::cos_index(n)] = amp;
+    y[l.vs().start + usm::model::FourierBasis::sin_index(n)] = amp * omega;
+    let (rigid, flexible) = sys.speed_bounds_rpm(0.0, &y);
+    let want = sys.layer.stator_offset_m * k * amp * omega * 60.0
+        / (2.0 * std::f64::consts::PI * sys.radius_m);
+    assert!((rigid - want).abs() < 1e-12 * want, "{rigid} vs {want}");
+    assert!(
+        (flexible - want).abs() < 1e-12 * want,
+        "{flexible} vs {want}"
+    );
+}
+
+/// The Foxglove layout shipped in `tools/` only refers to what `usm run`
+/// writes: every plotted path is a recorded topic with that field (and
+/// array index), the raw-message panel's topic exists, and the layout tree
+/// uses exactly the configured panels.
+#[test]
+fn foxglove_layout_matches_the_recorded_topics() {
+    let sc = active_scenario(FrictionLawName::Smoothed);
+    let model = Model::build(&sc).unwrap();
+    let path = out("layout.mcap");
+    usm::sim::run(&model, &options(&model, 1e-5), &path).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/foxglove-layout.json"),
+    )
+    .unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let configs = layout["configById"].as_object().unwrap();
+    let summary = McapSummary::read(&path).unwrap();
+    let topics = summary.topics();
+    let mut checked = 0;
+    for (id, cfg) in configs {
+        if id.starts_with("Plot!") {
+            for p in cfg["paths"].as_array().unwrap() {
+                let value = p["value"].as_str().unwrap();
+                let (topic, rest) = value.split_at(value.rfind('.').unwrap());
+                let field = &rest[1..];
+                assert!(topics.contains(&topic), "{id}: topic {topic} not recorded");
+                let (name, index) = match field.find('[') {
+                    Some(i) => (
+                        &field[..i],
+                        Some(field[i + 1..field.len() - 1].parse::<usize>().unwrap()),
+                    ),
+                    None => (field, None),
+                };
+                let msgs = read_messages(&path, topic).unwrap();
+                let v = &msgs[0].1[name];
+                match index {
+                    Some(i) => assert!(v.as_array().is_some_and(|a| i < a.len()), "{id}: {value}"),
+                    None => assert!(v.is_number(), "{id}: {value} is not a recorded number"),
+                }
+                checked += 1;
+            }
+        } else if id.starts_with("RawMessages!") {
+            let topic = cfg["topicPath"].as_str().unwrap();
+            assert!(topics.contains(&topic), "{id}: topic {topic}");
+        }
+    }
+    assert!(checked >= 10, "{checked} plotted paths");
+    // Every panel of the tree is configured and every configured panel is placed.
+    fn leaves(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::String(s) => out.push(s.clone()),
+            serde_json::Value::Object(o) => {
+                leaves(&o["first"], out);
+                leaves(&o["second"], out);
+            }
+            _ => panic!("layout node {v}"),
+        }
+    }
+    let mut placed = Vec::new();
+    leaves(&layout["layout"], &mut placed);
+    placed.sort();
+    let mut ids: Vec<String> = configs.keys().cloned().collect();
+    ids.sort();
+    assert_eq!(placed, ids);
+}

@@ -216,6 +216,8 @@ fn add_channels(rec: &mut Recorder) -> Result<Channels, String> {
                         ("speed_rpm", num),
                         ("torque_nm", num),
                         ("load_torque_nm", num),
+                        ("speed_bound_rpm", num),
+                        ("flexible_speed_bound_rpm", num),
                     ],
                 ),
             )
@@ -591,6 +593,7 @@ fn write_sample(
         &json!({"q_m": &y[l.qr()], "v_m_s": &y[l.vr()]}),
     )
     .map_err(e)?;
+    let bounds = system.speed_bounds_rpm(t, y);
     let load_torque = match &system.load {
         super::system::Load::Torque(s) => s.value(t),
         super::system::Load::Speed(_) => torque_nm,
@@ -601,6 +604,7 @@ fn write_sample(
         &json!({
             "angle_deg": (-y[l.c()] / system.radius_m).to_degrees(),
             "speed_rpm": speed_rpm, "torque_nm": torque_nm, "load_torque_nm": load_torque,
+            "speed_bound_rpm": bounds.0, "flexible_speed_bound_rpm": bounds.1,
         }),
     )
     .map_err(e)?;

@@ -515,6 +515,35 @@ impl<'m> MotorSystem<'m> {
         (self.ws.zones.clone(), self.ws.full_contact)
     }
 
+    /// Upper bounds of the rotor speed (rpm, motor convention) from the
+    /// instantaneous fields. The rigid-rotor bound of seed eq. (3.55):
+    /// `a_s v_w max_x (-w_s'')` (at the crests, where w'' < 0), the crest speed of the stator surface
+    /// (`a_s k A Omega` for a travelling wave of amplitude A; `v_w` the
+    /// operating wave's speed). The flexible-rotor bound: the largest speed
+    /// at which a layer point could stick, `max_x (a_s w_s_dot' + b_r
+    /// w_r_dot')`: the rotor face's own tangential motion (its bending, `b_r`
+    /// below the rotor's neutral axis) adds to the stator surface's.
+    pub fn speed_bounds_rpm(&self, t: f64, y: &[f64]) -> (f64, f64) {
+        let l = self.layout;
+        let m = self.model;
+        let (sb, rb) = (&m.stator_basis, &m.rotor_basis);
+        let (a_s, b_r) = (self.layer.stator_offset_m, self.layer.rotor_offset_m);
+        let wave_speed = self.excitation.frequency_hz.value(t) * m.geometry.wavelength_m;
+        let length = m.geometry.model_length_m;
+        let n = 64 * sb.harmonics.max(rb.harmonics);
+        let (mut rigid, mut flexible) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for i in 0..n {
+            let x = i as f64 * length / n as f64;
+            let ws = sb.eval(&y[l.qs()], x);
+            let vs = sb.eval(&y[l.vs()], x);
+            let vr = rb.eval(&y[l.vr()], x);
+            rigid = rigid.max(-a_s * wave_speed * ws.d2);
+            flexible = flexible.max(a_s * vs.d1 + b_r * vr.d1);
+        }
+        let rpm = 60.0 / (2.0 * std::f64::consts::PI * self.radius_m);
+        (rigid * rpm, flexible * rpm)
+    }
+
     /// Modal amplitude of the operating (cos, sin) pair of the stator.
     pub fn operating_amplitude(&self, y: &[f64]) -> f64 {
         let n = self.model.geometry.n_waves;

@@ -232,6 +232,17 @@ pub struct SimulationSection {
     pub duration_s: f64,
     pub relative_tolerance: f64,
     pub absolute_tolerance: f64,
+    /// Runge-Kutta pair: "dop853" (8th order) or "dopri5" (5th order).
+    pub method: IntegrationMethod,
+}
+
+/// `simulation.method`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum IntegrationMethod {
+    #[default]
+    Dop853,
+    Dopri5,
 }
 
 impl Default for SimulationSection {
@@ -240,6 +251,7 @@ impl Default for SimulationSection {
             duration_s: 5.0e-3,
             relative_tolerance: 1.0e-7,
             absolute_tolerance: 1.0e-13,
+            method: IntegrationMethod::Dop853,
         }
     }
 }

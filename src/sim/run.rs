@@ -37,7 +37,10 @@ impl RunOptions {
             samples_per_period: s.output.samples_per_period,
             layer_points: 64 * model.geometry.n_waves,
             rtol: s.simulation.relative_tolerance,
-            method: Method::Dop853,
+            method: match s.simulation.method {
+                crate::scenario::IntegrationMethod::Dop853 => Method::Dop853,
+                crate::scenario::IntegrationMethod::Dopri5 => Method::Dopri5,
+            },
             show_progress: true,
         }
     }

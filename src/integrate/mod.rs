@@ -222,6 +222,11 @@ pub struct Settings {
     pub event_rel_tol: f64,
     pub event_abs_tol: f64,
     pub sampling: Sampling,
+    /// Shorten steps so that every sample time is a step end: samples are
+    /// then error-controlled step results, not dense-output interpolants
+    /// (whose error is not controlled, and grows for modes with `h omega`
+    /// near the stability limit).
+    pub samples_at_step_ends: bool,
 }
 
 impl Settings {
@@ -247,6 +252,7 @@ impl Settings {
             event_rel_tol: 1e-12,
             event_abs_tol: 0.0,
             sampling: Sampling::None,
+            samples_at_step_ends: false,
         }
     }
 
@@ -738,9 +744,13 @@ impl Integrator {
                 });
             }
             let h_unclamped = h;
-            let reaches_end = t + 1.01 * h >= t_end;
+            let stop_at = match sample_time(&self.settings.sampling, self.next_sample) {
+                Some(s) if self.settings.samples_at_step_ends && s > t && s < t_end => s,
+                _ => t_end,
+            };
+            let reaches_end = t + 1.01 * h >= stop_at;
             let (h_step, t_new) = if reaches_end {
-                (t_end - t, t_end)
+                (stop_at - t, stop_at)
             } else {
                 (h, t + h)
             };

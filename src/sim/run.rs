@@ -350,6 +350,7 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     }
     settings.atol = Tolerance::PerComponent(atol);
     settings.h_max = period / 4.0;
+    settings.samples_at_step_ends = true;
     settings
 }
 
@@ -672,7 +673,10 @@ fn write_sample(
         }),
     )
     .map_err(e)?;
-    let acc = &y[l.energy()];
+    let mut acc_buf = [0.0; ENERGY_NAMES.len()];
+    acc_buf.copy_from_slice(&y[l.energy()]);
+    acc_buf[0] = system.input_energy(t, y);
+    let acc = &acc_buf[..];
     let stored = system.stored_energy(t, y) - stored0;
     let residual = energy_balance_residual(acc, stored);
     let mut energy = serde_json::Map::new();

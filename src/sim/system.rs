@@ -399,10 +399,23 @@ impl<'m> MotorSystem<'m> {
             * self.layer.length_m
             * self.layer.normal_stiffness_n_m3
             * self.layer.precompression_m.powi(2);
+        e + self.capacitor_energy(t)
+    }
+
+    /// Energy of the clamped capacitance `V^T C V / 2` at `t` (J).
+    pub fn capacitor_energy(&self, t: f64) -> f64 {
         let v = self.excitation.at(t);
-        let c = &m.piezo.capacitance_f;
-        e + 0.5
-            * (c[0][0] * v.a_v * v.a_v + 2.0 * c[0][1] * v.a_v * v.b_v + c[1][1] * v.b_v * v.b_v)
+        let c = &self.model.piezo.capacitance_f;
+        0.5 * (c[0][0] * v.a_v * v.a_v + 2.0 * c[0][1] * v.a_v * v.b_v + c[1][1] * v.b_v * v.b_v)
+    }
+
+    /// Electrical input energy from 0 to `t`: the integrated motional part
+    /// (accumulator `input_j` of the state) plus the clamped capacitance's
+    /// part, an exact differential `d(V^T C V / 2)` added in closed form so
+    /// that the large reactive exchange with the capacitor (several times
+    /// the active power, seed Section 4.4.6) carries no integration error.
+    pub fn input_energy(&self, t: f64, y: &[f64]) -> f64 {
+        y[self.layout.energy().start] + self.capacitor_energy(t) - self.capacitor_energy(0.0)
     }
 
     /// Full right-hand side; also leaves the contact results in `self.ws`.
@@ -474,6 +487,10 @@ impl<'m> MotorSystem<'m> {
         // Powers.
         let (ia, ib) = self.currents(&volts, vs);
         let input = volts.a_v * ia + volts.b_v * ib;
+        let c = &model.piezo.capacitance_f;
+        let clamped_a = c[0][0] * volts.a_rate_v_s + c[0][1] * volts.b_rate_v_s;
+        let clamped_b = c[1][0] * volts.a_rate_v_s + c[1][1] * volts.b_rate_v_s;
+        let motional_input = volts.a_v * (ia - clamped_a) + volts.b_v * (ib - clamped_b);
         let stator_damping = quadratic_form(&ms.damping, vs);
         let rotor_damping = quadratic_form(&mr.damping, vr);
         let exit = self.layer.exit_flux_power(
@@ -497,6 +514,8 @@ impl<'m> MotorSystem<'m> {
             preload_force * vr[0],
         ];
         dydt[e].copy_from_slice(&powers);
+        // The accumulator integrates the motional input only (see `input_energy`).
+        dydt[l.energy().start] = motional_input;
         Diagnostics {
             voltages: volts,
             current_a: ia,

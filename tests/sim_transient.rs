@@ -87,12 +87,20 @@ fn energy_balance_closes_for_each_friction_law() {
 }
 
 #[test]
-fn energy_balance_in_the_dragging_quadrant() {
+fn energy_balance_in_the_dragging_and_braking_quadrants() {
+    for speed_rpm in [150.0, -100.0] {
+        balance_at_prescribed_speed(speed_rpm);
+    }
+}
+
+/// Speed-controlled rig: dragging (faster than the stator drives) or
+/// braking (turned against the wave): the rig's work is the output.
+fn balance_at_prescribed_speed(speed_rpm: f64) {
     let mut sc = active_scenario(FrictionLawName::Smoothed);
     sc.load.mode = LoadMode::Speed;
-    sc.load.speed_rpm = 150.0;
+    sc.load.speed_rpm = speed_rpm;
     let model = Model::build(&sc).unwrap();
-    let path = out("dragging.mcap");
+    let path = out(&format!("prescribed-{speed_rpm}.mcap"));
     let summary = usm::sim::run(&model, &options(&model, 1.5e-4), &path).unwrap();
     assert_eq!(summary.status, "completed");
     let energy = read_messages(&path, "/energy").unwrap();
@@ -108,10 +116,13 @@ fn energy_balance_in_the_dragging_quadrant() {
             );
         }
     }
-    // Dragged faster than the stator drives it, the rotor receives power from the rig.
+    // Dragged faster than the stator drives it, or turned against the wave,
+    // the rotor receives power from the rig: the output work is negative.
+    let out_final = energy.last().unwrap().1["output_j"].as_f64().unwrap();
+    assert!(out_final < 0.0, "{speed_rpm} rpm: output work {out_final}");
     let rotor = read_messages(&path, "/rotor/state").unwrap();
     let speed = rotor.last().unwrap().1["speed_rpm"].as_f64().unwrap();
-    assert!((speed - 150.0).abs() < 1e-9, "prescribed speed {speed}");
+    assert!((speed - speed_rpm).abs() < 1e-9, "prescribed speed {speed}");
 }
 
 #[test]

@@ -581,3 +581,51 @@ fn foxglove_layout_matches_the_recorded_topics() {
     ids.sort();
     assert_eq!(placed, ids);
 }
+
+/// Every shipped scenario runs (a few periods, a coarse layer) and its file
+/// reads back with all topics, the replay attachment and a closed balance.
+#[test]
+fn every_shipped_scenario_runs_and_reads_back() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 7, "{names:?}");
+    for file in names {
+        let text = std::fs::read_to_string(&file).unwrap();
+        let sc = Scenario::from_toml_str(&text, &file.display().to_string()).unwrap();
+        let model = Model::build(&sc).unwrap();
+        let mut o = options(&model, 3.0 / sc.excitation.frequency_hz);
+        o.layer_points = 16 * model.geometry.n_waves;
+        let path = out(&format!(
+            "shipped-{}.mcap",
+            file.file_stem().unwrap().to_string_lossy()
+        ));
+        let summary = usm::sim::run(&model, &o, &path).unwrap();
+        assert_eq!(summary.status, "completed", "{}", file.display());
+        assert!(
+            summary.energy_balance_residual.abs() < 1e-6,
+            "{}: {}",
+            file.display(),
+            summary.energy_balance_residual
+        );
+        let s = McapSummary::read(&path).unwrap();
+        for topic in [
+            "/stator/modes",
+            "/rotor/modes",
+            "/rotor/state",
+            "/electrical",
+            "/probes",
+            "/contact",
+            "/energy",
+            "/events",
+        ] {
+            assert!(s.topics().contains(&topic), "{}: {topic}", file.display());
+        }
+        assert!(s.attachment_names().contains(&"scenario.toml"));
+        assert!(read_messages(&path, "/rotor/state").unwrap().len() >= 3 * 32);
+    }
+}

@@ -1,8 +1,10 @@
 //! Drive and schedules in the transient simulator: the band-limited square
 //! wave, the preload schedule and its work, schedule validation.
 
+mod sim_common;
+use sim_common::{active_scenario, options, out};
+
 use std::f64::consts::PI;
-use std::path::PathBuf;
 
 use usm::integrate::{Integrator, Method, Settings, Tolerance};
 use usm::model::Model;
@@ -11,36 +13,11 @@ use usm::scenario::{FrictionLawName, Quantity, Scenario, ScheduleEntry, Waveform
 use usm::sim::system::{
     drive_from_scenario, energy_balance_residual, ENERGY_NAMES, SUPPLIED_ENERGIES,
 };
-use usm::sim::{MotorSystem, RunOptions};
-
-fn out(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("usm-drive-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn options(model: &Model, duration_s: f64) -> RunOptions {
-    let mut o = RunOptions::from_model(model);
-    o.duration_s = duration_s;
-    o.show_progress = false;
-    o.layer_points = 96;
-    o
-}
-
-/// As in `sim_transient.rs`: the contact slips and separates within a few periods.
-fn active_scenario(law: FrictionLawName) -> Scenario {
-    let mut sc = Scenario::preset("usr60").unwrap();
-    sc.overrides.layer_shear_stiffness_n_m3 = Some(2.5e11);
-    sc.excitation.frequency_hz = 43_500.0;
-    sc.excitation.voltage_a_v = 400.0;
-    sc.excitation.voltage_b_v = 400.0;
-    sc.friction.law = law;
-    sc
-}
+use usm::sim::MotorSystem;
 
 /// Asserts `|residual| < 1e-6 * input` at every sample (the residual is
 /// `input + preload work - stored change - losses - output`); returns the last energies.
-fn assert_balance_closes(path: &PathBuf, what: &str) -> serde_json::Value {
+fn assert_balance_closes(path: &std::path::Path, what: &str) -> serde_json::Value {
     let energy = read_messages(path, "/energy").unwrap();
     assert!(energy.len() > 100, "{what}: {} samples", energy.len());
     let mut worst = 0.0_f64;
@@ -69,7 +46,7 @@ struct Currents {
     motional: Vec<f64>,
 }
 
-fn currents(model: &Model, path: &PathBuf, periods: usize) -> Currents {
+fn currents(model: &Model, path: &std::path::Path, periods: usize) -> Currents {
     let sc = &model.scenario;
     let (excitation, _) = drive_from_scenario(sc);
     let spp = sc.output.samples_per_period as usize;

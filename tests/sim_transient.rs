@@ -2,7 +2,8 @@
 //! Runs are short (a few excitation periods) to keep the suite fast; longer
 //! physics runs are `#[ignore]`d and run in CI's separate long step.
 
-use std::path::PathBuf;
+mod sim_common;
+use sim_common::{active_scenario, options, out};
 
 use usm::integrate::{Integrator, Method, Settings};
 use usm::model::Model;
@@ -10,34 +11,7 @@ use usm::record::{read_messages, McapSummary, RunStatus};
 use usm::scenario::{FrictionLawName, LoadMode, Scenario};
 use usm::sim::drive::{DriveWaveform, Excitation, Signal};
 use usm::sim::layer::{TransientFriction, MODE_STICK};
-use usm::sim::{Load, MotorSystem, RunOptions};
-
-fn out(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("usm-sim-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn options(model: &Model, duration_s: f64) -> RunOptions {
-    let mut o = RunOptions::from_model(model);
-    o.duration_s = duration_s;
-    o.show_progress = false;
-    o.layer_points = 96;
-    o
-}
-
-/// A scenario whose contact slips and separates within a few periods:
-/// a softer tangential layer (lumped tooth compliance) and a high voltage
-/// at the stuck motor's resonance.
-fn active_scenario(law: FrictionLawName) -> Scenario {
-    let mut sc = Scenario::preset("usr60").unwrap();
-    sc.overrides.layer_shear_stiffness_n_m3 = Some(2.5e11);
-    sc.excitation.frequency_hz = 43_500.0;
-    sc.excitation.voltage_a_v = 400.0;
-    sc.excitation.voltage_b_v = 400.0;
-    sc.friction.law = law;
-    sc
-}
+use usm::sim::{Load, MotorSystem};
 
 #[test]
 fn energy_balance_closes_for_each_friction_law() {

@@ -799,45 +799,34 @@ impl LayerModel {
         rotate(f.rotor_v, &ws.rot, &mut ws.rot_vr);
         rotate(f.rotor_q, &ws.rot, &mut ws.rot_qr);
         ws.acc_stator.iter_mut().for_each(|v| *v = (0.0, 0.0));
+        // The switched law needs every point's surface speed (its free points'
+        // slip direction follows it); the others only those in contact.
         let switched = matches!(self.friction, TransientFriction::CoulombSwitched { .. });
+        let t = &self.point_rows;
         for (i, &u) in shear.iter().enumerate() {
             let p = ws.point_pressure_pa[i].max(0.0);
-            if switched {
-                let t = &self.point_rows;
+            let in_contact = p > 0.0;
+            let (v0, wr2) = if in_contact || switched {
                 let d1row = TrigRows::row(&t.d1, t.width, i);
                 let vs1 = dot_tail(&ws.rot_vs[..ns], d1row);
                 let vr1 = dot_tail(&ws.rot_vr[..nr], d1row);
                 let wr2 = dot_tail(&ws.rot_qr[..nr], TrigRows::row(&t.d2, t.width, i));
-                let v0 = -a_s * vs1 - cd - b_r * (vr1 + cd * wr2);
-                ws.point_stick_stress_pa[i] = kt * (u + theta * v0);
-                if p <= 0.0 {
-                    let rate = -u / theta;
-                    ws.point_rate_m_s[i] = rate;
-                    ws.point_stress_pa[i] = 0.0;
-                    ws.point_slip_m_s[i] = v0 - rate;
-                    ws.point_state[i] = 0;
-                    ws.shear_viscous_power_w += s * delta * kt * theta * rate * rate;
-                    continue;
-                }
-            }
-            if p <= 0.0 {
+                (-a_s * vs1 - cd - b_r * (vr1 + cd * wr2), wr2)
+            } else {
+                (0.0, 0.0)
+            };
+            ws.point_stick_stress_pa[i] = kt * (u + theta * v0);
+            if !in_contact {
                 let rate = -u / theta;
                 ws.point_rate_m_s[i] = rate;
                 ws.point_stress_pa[i] = 0.0;
-                ws.point_slip_m_s[i] = 0.0;
+                ws.point_slip_m_s[i] = if switched { v0 - rate } else { 0.0 };
                 ws.point_state[i] = 0;
                 ws.shear_viscous_power_w += s * delta * kt * theta * rate * rate;
                 continue;
             }
             ws.contact_points += 1;
-            let t = &self.point_rows;
-            let d1row = TrigRows::row(&t.d1, t.width, i);
-            let vs1 = dot_tail(&ws.rot_vs[..ns], d1row);
-            let vr1 = dot_tail(&ws.rot_vr[..nr], d1row);
-            let wr2 = dot_tail(&ws.rot_qr[..nr], TrigRows::row(&t.d2, t.width, i));
             let row = TrigRows::row(&t.value, t.width, i);
-            let v0 = -a_s * vs1 - cd - b_r * (vr1 + cd * wr2);
-            ws.point_stick_stress_pa[i] = kt * (u + theta * v0);
             let (tau, rate, stick) = match self.friction {
                 TransientFriction::CoulombSwitched { mu_kinetic, .. } => {
                     let mode = modes.get(i).copied().unwrap_or(MODE_STICK);

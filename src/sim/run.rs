@@ -475,7 +475,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             )?;
             next_change = upto;
             let ys = &buffer.states[k * dim..(k + 1) * dim];
-            let (_zones, balance, speed) = write_sample(
+            let (balance, speed) = write_sample(
                 &mut rec,
                 &ch,
                 &mut system,
@@ -555,8 +555,8 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     })
 }
 
-/// Writes one sample on every topic; returns the zone count, the relative
-/// energy-balance residual and the rotor speed in rpm.
+/// Writes one sample on every topic; returns the relative energy-balance
+/// residual and the rotor speed in rpm.
 #[allow(clippy::too_many_arguments)]
 fn write_sample(
     rec: &mut Recorder,
@@ -569,7 +569,7 @@ fn write_sample(
     duration_s: f64,
     stored0: f64,
     prev_states: &mut Vec<u8>,
-) -> Result<(usize, f64, f64), String> {
+) -> Result<(f64, f64), String> {
     let e = |e: crate::record::RecordError| e.to_string();
     let time_ns = (t * 1e9).round() as u64;
     let d = system.evaluate(t, y, scratch);
@@ -692,5 +692,5 @@ fn write_sample(
     }
     let scale = energy_supplied_scale(acc);
     let rel = if scale > 0.0 { residual / scale } else { 0.0 };
-    Ok((zones, rel, speed_rpm))
+    Ok((rel, speed_rpm))
 }

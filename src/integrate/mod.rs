@@ -600,6 +600,30 @@ impl Integrator {
         Ok(())
     }
 
+    /// Restart at `(t, self.y)`: the mode or the state may have changed, so
+    /// the FSAL derivative and the event values there are stale.
+    fn restart_at<S: OdeSystem + ?Sized>(
+        &mut self,
+        system: &mut S,
+        t: f64,
+        n: usize,
+        m: usize,
+    ) -> Result<(), IntegrateError> {
+        system.rhs(t, &self.y, &mut self.k[..n]);
+        self.stats.rhs_evaluations += 1;
+        if rk::first_non_finite(&self.k[..n]).is_some() {
+            return Err(IntegrateError::NonFinite {
+                t,
+                what: NonFiniteKind::Derivative,
+            });
+        }
+        if m > 0 {
+            system.events(t, &self.y, &mut self.events.g_left);
+            self.stats.event_evaluations += 1;
+        }
+        Ok(())
+    }
+
     fn event_tolerance(&self, t: f64, h: f64) -> f64 {
         let scale = t.abs() + h.abs();
         (self.settings.event_abs_tol + self.settings.event_rel_tol * scale)
@@ -970,18 +994,7 @@ impl Integrator {
                     state_after: &self.y_sig_hi,
                 });
                 sig_left = s_hi;
-                system.rhs(hi, &self.y, &mut self.k[..n]);
-                self.stats.rhs_evaluations += 1;
-                if rk::first_non_finite(&self.k[..n]).is_some() {
-                    return Err(IntegrateError::NonFinite {
-                        t: hi,
-                        what: NonFiniteKind::Derivative,
-                    });
-                }
-                if m > 0 {
-                    system.events(hi, &self.y, &mut self.events.g_left);
-                    self.stats.event_evaluations += 1;
-                }
+                self.restart_at(system, hi, n, m)?;
                 continue;
             }
 
@@ -1028,17 +1041,7 @@ impl Integrator {
                 self.stats.stopped_by_event = true;
                 break;
             }
-            // Restart: the mode may have changed, so the FSAL derivative is stale.
-            system.rhs(t_event, &self.y, &mut self.k[..n]);
-            self.stats.rhs_evaluations += 1;
-            if rk::first_non_finite(&self.k[..n]).is_some() {
-                return Err(IntegrateError::NonFinite {
-                    t: t_event,
-                    what: NonFiniteKind::Derivative,
-                });
-            }
-            system.events(t_event, &self.y, &mut self.events.g_left);
-            self.stats.event_evaluations += 1;
+            self.restart_at(system, t_event, n, m)?;
             if has_signature {
                 sig_left = system.signature(t_event, &self.y);
             }

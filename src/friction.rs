@@ -207,6 +207,90 @@ pub fn solve_smoothed_slip_speed(
     (g, mu, dmu)
 }
 
+/// [`solve_smoothed_slip_speed`] by Newton in `z = atan(alpha g)`, the form
+/// that needs few iterations for the transient layer's millions of solves.
+///
+/// For `tau_stick > 0` the residual `R(z) = p (2/pi)(mu0 + a g^2) z + c g - tau_stick`,
+/// `g = tan(z) / alpha`, is increasing and convex on `(0, pi/2)` (odd in `z`), so
+/// Newton started above the root decreases monotonically to it. Two upper
+/// starts are known in closed form (`z = tau / (p (2/pi) mu0)` and
+/// `g = tau / c`, where the friction or the viscous term alone carries the
+/// stress); a warm start `guess_m_s` below the root is lifted above it by one
+/// Newton step (convexity). One Newton step in `g` at the end restores full
+/// precision where `tan` is steep. Returns the slip speed `g`.
+pub fn solve_smoothed_slip_speed_fast(
+    mu0: f64,
+    a: f64,
+    alpha: f64,
+    pressure_pa: f64,
+    viscous_coefficient_pa_s_m: f64,
+    stick_stress_pa: f64,
+    guess_m_s: f64,
+) -> f64 {
+    let c = viscous_coefficient_pa_s_m;
+    if pressure_pa <= 0.0 {
+        return stick_stress_pa / c;
+    }
+    if stick_stress_pa == 0.0 || !stick_stress_pa.is_finite() {
+        return 0.0;
+    }
+    let sign = stick_stress_pa.signum();
+    let target = stick_stress_pa.abs();
+    let p = pressure_pa;
+    let b = FRAC_2_PI * p;
+    // Residual and slope in z for the positive problem.
+    let residual = |z: f64| {
+        let (sn, cs) = z.sin_cos();
+        let t = sn / cs;
+        let g = t / alpha;
+        let dg = (1.0 + t * t) / alpha;
+        let scale = mu0 + a * g * g;
+        (
+            b * scale * z + c * g - target,
+            b * (scale + 2.0 * a * g * z * dg) + c * dg,
+        )
+    };
+    let z_cap = (alpha * target / c).atan();
+    let mut z = if mu0 > 0.0 {
+        (target / (b * mu0)).min(z_cap)
+    } else {
+        z_cap
+    };
+    let warm = sign * guess_m_s;
+    if warm > 0.0 && warm.is_finite() {
+        let zw = (alpha * warm).atan();
+        if zw < z {
+            let (r, dr) = residual(zw);
+            let lifted = if r >= 0.0 { zw } else { zw - r / dr };
+            if lifted < z {
+                z = lifted;
+            }
+        }
+    }
+    for _ in 0..60 {
+        let (r, dr) = residual(z);
+        if r <= 0.0 {
+            break;
+        }
+        let next = z - r / dr;
+        if next.is_nan() || next <= 0.0 || next >= z {
+            break;
+        }
+        let done = z - next <= 4.0 * f64::EPSILON * z;
+        z = next;
+        if done {
+            break;
+        }
+    }
+    let mut g = z.tan() / alpha;
+    let (mu, dmu) = smoothed_coefficient(mu0, a, alpha, g);
+    let slope = p * dmu + c;
+    if slope > 0.0 {
+        g -= (p * mu + c * g - target) / slope;
+    }
+    sign * g
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -258,6 +342,36 @@ mod tests {
                     "p={p} t={t} r={r}"
                 );
                 assert!(g * t >= 0.0);
+            }
+        }
+    }
+
+    /// The z-Newton solver gives the bracketed solver's root (unique: the
+    /// residual is strictly increasing) to round-off, from any warm start,
+    /// in the stick-like, knee and deep-slip regimes, with and without `a`.
+    #[test]
+    fn fast_smoothed_solver_matches_bracketed() {
+        let c = 2.5e11 * 4e-7;
+        for &(mu0, a, alpha) in &[(0.2, 0.0, 200.0), (0.2, 0.05, 1e4), (0.3, 0.0, 50.0)] {
+            for &p in &[1e3, 7e5, 3e7] {
+                for &t in &[-2e6, -1e5, -3e3, 1e-3, 5.0, 4e4, 1.4e5, 9e6] {
+                    let (g_ref, _, _) = solve_smoothed_slip_speed(mu0, a, alpha, p, c, t, 0.0);
+                    for &guess in &[0.0, g_ref, -g_ref, 3.0 * g_ref, 0.3 * g_ref, 1e3] {
+                        let g = solve_smoothed_slip_speed_fast(mu0, a, alpha, p, c, t, guess);
+                        let (mu, _) = smoothed_coefficient(mu0, a, alpha, g);
+                        let r = p * mu + c * g - t;
+                        let scale = t.abs().max(p * mu.abs());
+                        assert!(r.abs() <= 1e-12 * scale, "p={p} t={t} guess={guess} r={r}");
+                        // The slip speed itself, to the conditioning of the equation.
+                        let (_, dmu) = smoothed_coefficient(mu0, a, alpha, g);
+                        let cond = 8.0 * f64::EPSILON * scale / (p * dmu + c);
+                        assert!(
+                            (g - g_ref).abs() <= cond + 1e-14 * g_ref.abs(),
+                            "g={g} ref={g_ref}"
+                        );
+                        assert!(g * t >= 0.0);
+                    }
+                }
             }
         }
     }

@@ -395,6 +395,15 @@ fn run(cli: Cli) -> Result<(), CliError> {
             println!("  topology events       {:10}", s.topology_events);
             println!("  point switch events   {:10}", s.point_switch_events);
             println!("  peak memory           {:10.1} MB", peak_kb / 1024.0);
+            let l = s.step_limiters;
+            let pct = |c: u64| 100.0 * c as f64 / l.total().max(1) as f64;
+            println!(
+                "  step set by           {:5.1} % layer shear, {:.1} % energy accumulators, {:.1} % structure, {:.1} % rotor rigid motion (share of trial steps whose largest weighted error lay there)",
+                pct(l.layer_shear),
+                pct(l.energy),
+                pct(l.structure),
+                pct(l.rotor_rigid)
+            );
             Ok(())
         }
         Command::Inspect {

@@ -289,6 +289,9 @@ pub struct Stats {
     pub events: Vec<u64>,
     /// Located changes of [`OdeSystem::signature`].
     pub signature_changes: u64,
+    /// Per state component: trial steps (accepted and rejected) in which it
+    /// had the largest weighted error estimate, so it set the step size.
+    pub error_dominance: Vec<u64>,
     /// Time reached: `t_end`, or the event time after [`EventAction::Stop`].
     pub t_final: f64,
     pub stopped_by_event: bool,
@@ -308,6 +311,7 @@ impl Stats {
         self.signature_changes = 0;
         self.events.clear();
         self.events.resize(event_count, 0);
+        self.error_dominance.iter_mut().for_each(|c| *c = 0);
         self.t_final = f64::NAN;
         self.stopped_by_event = false;
     }
@@ -322,6 +326,12 @@ impl Stats {
             self.events.resize(other.events.len(), 0);
         }
         for (total, &count) in self.events.iter_mut().zip(&other.events) {
+            *total += count;
+        }
+        if self.error_dominance.len() < other.error_dominance.len() {
+            self.error_dominance.resize(other.error_dominance.len(), 0);
+        }
+        for (total, &count) in self.error_dominance.iter_mut().zip(&other.error_dominance) {
             *total += count;
         }
         self.t_final = other.t_final;
@@ -795,7 +805,13 @@ impl Integrator {
                 &mut self.stats.rhs_evaluations,
             );
             let err = match trial {
-                Trial::Finite(err) => err,
+                Trial::Finite(err, dominant) => {
+                    if self.stats.error_dominance.len() != self.y.len() {
+                        self.stats.error_dominance.resize(self.y.len(), 0);
+                    }
+                    self.stats.error_dominance[dominant] += 1;
+                    err
+                }
                 Trial::NonFiniteState | Trial::NonFiniteDerivative => {
                     // Shrink hard; if this keeps happening the step floor
                     // turns it into a non-finite error.

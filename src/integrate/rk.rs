@@ -8,8 +8,9 @@ use super::{Method, OdeSystem};
 /// Result of one trial step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum Trial {
-    /// Weighted RMS error estimate; accept when <= 1.
-    Finite(f64),
+    /// Weighted RMS error estimate (accept when <= 1) and the component
+    /// with the largest weighted error (the one that limits the step).
+    Finite(f64, usize),
     NonFiniteState,
     NonFiniteDerivative,
 }
@@ -148,13 +149,17 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
             let error = &mut *scratch;
             weighted_stage_sum(&dp5::E, k, n, error);
             let mut sum = 0.0;
+            let mut dominant = (0, 0.0);
             for i in 0..n {
                 let ratio = h * error[i] / scale(atol, rtol, i, y[i], y_new[i]);
                 sum += ratio * ratio;
+                if ratio.abs() > dominant.1 {
+                    dominant = (i, ratio.abs());
+                }
             }
             let err = (sum / n as f64).sqrt();
             if err.is_finite() {
-                Trial::Finite(err)
+                Trial::Finite(err, dominant.0)
             } else {
                 Trial::NonFiniteDerivative
             }
@@ -185,6 +190,7 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
             let (k1, k9, k12) = (stage(k, 0, n), stage(k, 8, n), stage(k, 11, n));
             let mut err5 = 0.0;
             let mut err3 = 0.0;
+            let mut dominant = (0, 0.0);
             for i in 0..n {
                 let sk = scale(atol, rtol, i, y[i], y_new[i]);
                 let e3 = y_stage[i]
@@ -192,7 +198,11 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
                     - dop853::BHH[1] * k9[i]
                     - dop853::BHH[2] * k12[i];
                 err3 += (e3 / sk) * (e3 / sk);
-                err5 += (error5[i] / sk) * (error5[i] / sk);
+                let r5 = (error5[i] / sk).abs();
+                err5 += r5 * r5;
+                if r5 > dominant.1 {
+                    dominant = (i, r5);
+                }
             }
             let mut deno = err5 + 0.01 * err3;
             if deno <= 0.0 {
@@ -200,7 +210,7 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
             }
             let err = h.abs() * err5 * (1.0 / (n as f64 * deno)).sqrt();
             if err.is_finite() {
-                Trial::Finite(err)
+                Trial::Finite(err, dominant.0)
             } else {
                 Trial::NonFiniteDerivative
             }
@@ -421,7 +431,7 @@ mod tests {
                 &tol,
                 &mut nfev,
             );
-            assert!(matches!(trial, Trial::Finite(_)));
+            assert!(matches!(trial, Trial::Finite(..)));
             if method == Method::Dop853 {
                 assert!(finish_dop853(&mut sys, t + h, &y_new, &mut k, &mut nfev));
             }

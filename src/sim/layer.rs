@@ -43,18 +43,6 @@ pub enum TransientFriction {
 /// Point mode values of [`TransientFriction::CoulombSwitched`] as stored in the state.
 pub const MODE_STICK: f64 = 0.0;
 
-impl TransientFriction {
-    /// Friction coefficient of the smoothed law.
-    #[inline]
-    fn smoothed(mu0: f64, a: f64, alpha: f64, v: f64) -> (f64, f64) {
-        let at = (alpha * v).atan();
-        let m = std::f64::consts::FRAC_2_PI * (mu0 + a * v * v);
-        let dm = std::f64::consts::FRAC_2_PI
-            * (2.0 * a * v * at + (mu0 + a * v * v) * alpha / (1.0 + (alpha * v).powi(2)));
-        (m * at, dm)
-    }
-}
-
 /// Immutable description of the layer.
 #[derive(Debug, Clone)]
 pub struct LayerModel {
@@ -365,6 +353,50 @@ impl LayerModel {
         }
     }
 
+    /// [`LayerModel::normal_at`] without the second derivative, writing the
+    /// basis row `[1, cos(kx), sin(kx), ...]` into `row` in the same pass
+    /// (one sine-cosine per quadrature node).
+    #[inline]
+    fn normal_with_row(
+        &self,
+        ws: &LayerWorkspace,
+        cd: f64,
+        x: f64,
+        row: &mut [f64],
+    ) -> NormalPoint {
+        let (q, v) = (&ws.diff_q, &ws.diff_v);
+        let k = self.basis.wave_number();
+        let (s1, c1) = (k * x).sin_cos();
+        let (mut c, mut sn) = (c1, s1);
+        row[0] = 1.0;
+        let (mut d0, mut d1, mut dv0, mut dv1) = (q[0], 0.0, v[0], 0.0);
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let (a, b) = (q[2 * j - 1], q[2 * j]);
+            let (av, bv) = (v[2 * j - 1], v[2 * j]);
+            row[2 * j - 1] = c;
+            row[2 * j] = sn;
+            d0 += a * c + b * sn;
+            d1 += kj * (b * c - a * sn);
+            dv0 += av * c + bv * sn;
+            dv1 += kj * (bv * c - av * sn);
+            let cn = c * c1 - sn * s1;
+            sn = sn * c1 + c * s1;
+            c = cn;
+        }
+        let eps = self.precompression_m + d0;
+        let rate = dv0 + cd * d1;
+        NormalPoint {
+            eps,
+            rate,
+            pressure: self.normal_stiffness_n_m3 * (eps + self.relaxation_time_s * rate),
+            eps_d1: d1,
+            eps_d2: f64::NAN,
+            diff_v: dv0,
+            diff_v_d1: dv1,
+        }
+    }
+
     /// Zone indicator `min(k_N eps, p)` and `eps'`.
     #[inline]
     fn indicator(&self, ws: &LayerWorkspace, cd: f64, x: f64) -> (f64, f64) {
@@ -611,22 +643,26 @@ impl LayerModel {
         ws.point_pressure_pa[(k + 1).rem_euclid(n) as usize] += left;
     }
 
-    /// Calls `visit(x, weight_m)` for quadrature nodes over every zone:
-    /// Gauss-Legendre on pieces short enough for the highest product
-    /// harmonic; the uniform rule (exact) in full contact.
+    /// Calls `visit(x, weight_m)` for quadrature nodes over every zone.
+    /// The integrands are trigonometric polynomials of degree <= 2N (products
+    /// of two fields). Partial contact: 16-point Gauss-Legendre on pieces of
+    /// at most L/N, over which the highest product harmonic completes two
+    /// periods; the rule's error bound there, `(16!)^4 / (33 (32!)^3) (4 pi)^33`,
+    /// is 6e-19 of the integrand's scale. Full contact: the uniform rule with
+    /// 2N + 2 nodes, exact for every harmonic up to 2N + 1.
     #[inline]
     fn for_each_node(&self, ws: &LayerWorkspace, mut visit: impl FnMut(f64, f64)) {
         let nmax = self.basis.harmonics as f64;
         for z in &ws.zones {
             let len = z.end_m - z.start_m;
             if ws.full_contact {
-                let m = (4.0 * nmax) as usize + 4;
+                let m = (2.0 * nmax) as usize + 2;
                 let w = len / m as f64;
                 for k in 0..m {
                     visit(z.start_m + k as f64 * w, w);
                 }
             } else {
-                let pieces = ((2.0 * nmax * len / self.length_m).ceil() as usize).max(1);
+                let pieces = ((nmax * len / self.length_m).ceil() as usize).max(1);
                 let hp = len / pieces as f64;
                 for piece in 0..pieces {
                     let mid = z.start_m + (piece as f64 + 0.5) * hp;
@@ -679,11 +715,7 @@ impl LayerModel {
         );
         let (mut rigid, mut normal, mut visc) = (0.0, 0.0, 0.0);
         self.for_each_node(ws, |x, w| {
-            let n = self.normal_at(ws, cd, x);
-            {
-                let mut r: [&mut [f64]; 1] = [&mut rows];
-                self.basis.shape_rows(x, &mut r);
-            }
+            let n = self.normal_with_row(ws, cd, x, &mut rows);
             let wp = s * w * n.pressure;
             for (q, r) in fs.iter_mut().zip(&rows[..ns]) {
                 *q -= wp * r;
@@ -903,48 +935,20 @@ impl LayerModel {
                 (tau, (tau / kt - u) / theta, false)
             }
             TransientFriction::Smoothed { mu0, a, alpha } => {
-                // g(r) = k_T (u + theta r) - p mu(v0 - r), increasing in r.
-                let g = |r: f64| {
-                    let (m, dm) = TransientFriction::smoothed(mu0, a, alpha, v0 - r);
-                    (kt * (u + theta * r) - p * m, kt * theta + p * dm)
-                };
-                let (g0, dg0) = g(v0);
-                // The root lies between v0 and the rate at which the layer
-                // alone would carry the stick stress.
-                let span = (g0.abs() / (kt * theta)).max(1e-300);
-                let (mut lo, mut hi) = if g0 > 0.0 {
-                    (v0 - span, v0)
-                } else {
-                    (v0, v0 + span)
-                };
-                // Start from the previous evaluation's root when it lies in
-                // the bracket (consecutive evaluations are close in time).
-                let mut r = if guess > lo && guess < hi {
-                    guess
-                } else {
-                    v0 - g0 / dg0
-                };
-                if !(r >= lo && r <= hi) {
-                    r = 0.5 * (lo + hi);
-                }
-                for _ in 0..60 {
-                    let (gv, dg) = g(r);
-                    if gv > 0.0 {
-                        hi = r;
-                    } else {
-                        lo = r;
-                    }
-                    let mut next = r - gv / dg;
-                    if !(next > lo && next < hi) {
-                        next = 0.5 * (lo + hi);
-                    }
-                    // Slip speeds matter down to ~1e-9 m/s (the law's scale is 1/alpha).
-                    let done = (next - r).abs() <= 1e-13 * (r.abs() + v0.abs()) + 1e-15 / alpha;
-                    r = next;
-                    if done {
-                        break;
-                    }
-                }
+                // kT (u + theta r) = p mu(v0 - r): in the slip speed g = v0 - r,
+                // p mu(g) + kT theta g = kT (u + theta v0). The previous
+                // evaluation's rate is the warm start (consecutive evaluations
+                // are close in time).
+                let g = crate::friction::solve_smoothed_slip_speed_fast(
+                    mu0,
+                    a,
+                    alpha,
+                    p,
+                    kt * theta,
+                    kt * (u + theta * v0),
+                    v0 - guess,
+                );
+                let r = v0 - g;
                 (kt * (u + theta * r), r, false)
             }
         }

@@ -65,10 +65,43 @@ pub struct RunSummary {
     pub accepted_steps: u64,
     pub rejected_steps: u64,
     pub rhs_evaluations: u64,
+    /// Trial steps whose largest weighted error estimate lay in each state
+    /// group (what set the step size): see [`StepLimiters`].
+    pub step_limiters: StepLimiters,
     /// Energy balance residual / energy supplied (input and preload work) at the last sample.
     pub energy_balance_residual: f64,
     pub samples: u64,
     pub output: String,
+}
+
+/// Trial steps grouped by the part of the state whose error estimate was
+/// the largest (so it set the step size).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StepLimiters {
+    /// Stator and rotor modal coordinates and velocities.
+    pub structure: u64,
+    /// Rotor position and speed.
+    pub rotor_rigid: u64,
+    /// Shear states of the layer points.
+    pub layer_shear: u64,
+    /// Energy accumulators.
+    pub energy: u64,
+}
+
+impl StepLimiters {
+    pub fn from_dominance(layout: &Layout, counts: &[u64]) -> Self {
+        let sum = |r: std::ops::Range<usize>| -> u64 { r.filter_map(|i| counts.get(i)).sum() };
+        Self {
+            structure: sum(0..layout.c()),
+            rotor_rigid: sum(layout.c()..layout.c() + 2),
+            layer_shear: sum(layout.shear()) + sum(layout.modes()),
+            energy: sum(layout.energy()),
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.structure + self.rotor_rigid + self.layer_shear + self.energy
+    }
 }
 
 /// Set by the SIGINT handler; checked between segments.
@@ -548,6 +581,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         point_switch_events: stats.total_events(),
         accepted_steps: stats.accepted_steps,
         rejected_steps: stats.rejected_steps,
+        step_limiters: StepLimiters::from_dominance(&layout, &stats.error_dominance),
         rhs_evaluations: stats.rhs_evaluations,
         energy_balance_residual: last_balance,
         samples,

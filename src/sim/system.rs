@@ -135,6 +135,10 @@ pub struct MotorSystem<'m> {
     /// the static one (see [`MotorSystem::preload_force`]).
     preload_force_per_n: f64,
     mass_s: Cholesky<f64, Dyn>,
+    /// `(mass, damping, stiffness)` diagonals where all three matrices are
+    /// diagonal (the uniform ring): the O(n) path of the right-hand side.
+    diagonal_s: Option<Diagonals>,
+    diagonal_r: Option<Diagonals>,
     mass_r: Cholesky<f64, Dyn>,
     /// Contact forces at the static equilibrium (subtracted: deviation form).
     static_stator_force: Vec<f64>,
@@ -272,6 +276,8 @@ impl<'m> MotorSystem<'m> {
             preload_n,
             preload_force_per_n,
             mass_s,
+            diagonal_s: Diagonals::of(&model.stator_matrices),
+            diagonal_r: Diagonals::of(&model.rotor_matrices),
             mass_r,
             static_stator_force,
             static_rotor_force,
@@ -432,34 +438,54 @@ impl<'m> MotorSystem<'m> {
         let ms = &model.stator_matrices;
         let qs = &y[l.qs()];
         let vs = &y[l.vs()];
-        for i in 0..l.ns {
-            let mut acc = model.piezo.forcing_a[i] * volts.a_v
-                + model.piezo.forcing_b[i] * volts.b_v
-                + self.ws.stator_force[i]
-                - self.static_stator_force[i];
-            for j in 0..l.ns {
-                acc -= ms.damping[(i, j)] * vs[j] + ms.stiffness[(i, j)] * qs[j];
+        if let Some(d) = &self.diagonal_s {
+            for i in 0..l.ns {
+                let f = model.piezo.forcing_a[i] * volts.a_v
+                    + model.piezo.forcing_b[i] * volts.b_v
+                    + self.ws.stator_force[i]
+                    - self.static_stator_force[i];
+                self.tmp_s[i] = (f - d.damping[i] * vs[i] - d.stiffness[i] * qs[i]) / d.mass[i];
             }
-            self.force_s[i] = acc;
+        } else {
+            for i in 0..l.ns {
+                let mut acc = model.piezo.forcing_a[i] * volts.a_v
+                    + model.piezo.forcing_b[i] * volts.b_v
+                    + self.ws.stator_force[i]
+                    - self.static_stator_force[i];
+                for j in 0..l.ns {
+                    acc -= ms.damping[(i, j)] * vs[j] + ms.stiffness[(i, j)] * qs[j];
+                }
+                self.force_s[i] = acc;
+            }
+            self.tmp_s.copy_from(&self.force_s);
+            self.mass_s.solve_mut(&mut self.tmp_s);
         }
-        self.tmp_s.copy_from(&self.force_s);
-        self.mass_s.solve_mut(&mut self.tmp_s);
         let mr = &model.rotor_matrices;
         let qr = &y[l.qr()];
         let vr = &y[l.vr()];
         let preload_force = self.preload_force(t);
-        for i in 0..l.nr {
-            let mut acc = self.ws.rotor_force[i] - self.static_rotor_force[i];
-            if i == 0 {
-                acc += preload_force;
+        if let Some(d) = &self.diagonal_r {
+            for i in 0..l.nr {
+                let mut f = self.ws.rotor_force[i] - self.static_rotor_force[i];
+                if i == 0 {
+                    f += preload_force;
+                }
+                self.tmp_r[i] = (f - d.damping[i] * vr[i] - d.stiffness[i] * qr[i]) / d.mass[i];
             }
-            for j in 0..l.nr {
-                acc -= mr.damping[(i, j)] * vr[j] + mr.stiffness[(i, j)] * qr[j];
+        } else {
+            for i in 0..l.nr {
+                let mut acc = self.ws.rotor_force[i] - self.static_rotor_force[i];
+                if i == 0 {
+                    acc += preload_force;
+                }
+                for j in 0..l.nr {
+                    acc -= mr.damping[(i, j)] * vr[j] + mr.stiffness[(i, j)] * qr[j];
+                }
+                self.force_r[i] = acc;
             }
-            self.force_r[i] = acc;
+            self.tmp_r.copy_from(&self.force_r);
+            self.mass_r.solve_mut(&mut self.tmp_r);
         }
-        self.tmp_r.copy_from(&self.force_r);
-        self.mass_r.solve_mut(&mut self.tmp_r);
 
         // Rigid rotor: torque mode integrates, speed mode follows the schedule.
         let m_rigid = model.rotor_rigid_mass_kg;
@@ -491,8 +517,14 @@ impl<'m> MotorSystem<'m> {
         let clamped_a = c[0][0] * volts.a_rate_v_s + c[0][1] * volts.b_rate_v_s;
         let clamped_b = c[1][0] * volts.a_rate_v_s + c[1][1] * volts.b_rate_v_s;
         let motional_input = volts.a_v * (ia - clamped_a) + volts.b_v * (ib - clamped_b);
-        let stator_damping = quadratic_form(&ms.damping, vs);
-        let rotor_damping = quadratic_form(&mr.damping, vr);
+        let stator_damping = match &self.diagonal_s {
+            Some(d) => d.damping_power(vs),
+            None => quadratic_form(&ms.damping, vs),
+        };
+        let rotor_damping = match &self.diagonal_r {
+            Some(d) => d.damping_power(vr),
+            None => quadratic_form(&mr.damping, vr),
+        };
         let exit = self.layer.exit_flux_power(
             &f,
             self.tmp_s.as_slice(),
@@ -572,6 +604,36 @@ impl<'m> MotorSystem<'m> {
 }
 
 /// `x^T A x` without allocation.
+/// Diagonals of a structure's mass, damping and stiffness matrices.
+#[derive(Debug, Clone)]
+struct Diagonals {
+    mass: Vec<f64>,
+    damping: Vec<f64>,
+    stiffness: Vec<f64>,
+}
+
+impl Diagonals {
+    /// `Some` when all three matrices are exactly diagonal.
+    fn of(m: &crate::model::matrices::StructuralMatrices) -> Option<Self> {
+        let diagonal = |a: &DMatrix<f64>| {
+            (0..a.nrows()).all(|i| (0..a.ncols()).all(|j| i == j || a[(i, j)] == 0.0))
+        };
+        if !(diagonal(&m.mass) && diagonal(&m.damping) && diagonal(&m.stiffness)) {
+            return None;
+        }
+        let d = |a: &DMatrix<f64>| a.diagonal().iter().copied().collect::<Vec<_>>();
+        Some(Self {
+            mass: d(&m.mass),
+            damping: d(&m.damping),
+            stiffness: d(&m.stiffness),
+        })
+    }
+
+    fn damping_power(&self, v: &[f64]) -> f64 {
+        self.damping.iter().zip(v).map(|(d, v)| d * v * v).sum()
+    }
+}
+
 fn quadratic_form(a: &DMatrix<f64>, x: &[f64]) -> f64 {
     let mut s = 0.0;
     for (i, xi) in x.iter().enumerate() {

@@ -647,8 +647,8 @@ impl LayerModel {
     /// The integrands are trigonometric polynomials of degree <= 2N (products
     /// of two fields). Partial contact: 16-point Gauss-Legendre on pieces of
     /// at most L/N, over which the highest product harmonic completes two
-    /// periods; the rule's error bound there, `(16!)^4 / (33 (32!)^3) (4 pi)^33`,
-    /// is 6e-19 of the integrand's scale. Full contact: the uniform rule with
+    /// periods; the rule's error bound there, `(16!)^4 / (33 (32!)^3) (4 pi)^32`,
+    /// is 5e-20 of the piece length times the integrand's amplitude. Full contact: the uniform rule with
     /// 2N + 2 nodes, exact for every harmonic up to 2N + 1.
     #[inline]
     fn for_each_node(&self, ws: &LayerWorkspace, mut visit: impl FnMut(f64, f64)) {
@@ -1056,6 +1056,47 @@ mod tests {
             },
             6,
         )
+    }
+
+    /// The zone quadrature integrates products of two fields of degree N
+    /// (the integrands of forces, powers and energies) to round-off: zones
+    /// of every length up to the full ring, against a fine composite rule.
+    #[test]
+    fn zone_quadrature_is_exact_for_products_of_fields() {
+        let m = layer(48);
+        let n = m.basis.dim();
+        let mut ws = m.workspace(n, n);
+        let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+        for i in 0..n {
+            a[i] = ((i * 7 + 3) % 11) as f64 / 11.0 - 0.4;
+            b[i] = ((i * 5 + 1) % 13) as f64 / 13.0 - 0.6;
+        }
+        let f = |x: f64| m.basis.value(&a, x) * m.basis.value(&b, x);
+        let fine = quadrature::gauss_legendre(20);
+        let length = m.length_m;
+        for frac in [0.01, 0.047, 0.13, 0.33, 0.71, 1.0] {
+            let full = frac == 1.0;
+            let start = 0.0123;
+            ws.zones.clear();
+            ws.full_contact = full;
+            ws.zones.push(Zone {
+                start_m: start,
+                end_m: start + frac * length,
+                start_kind: EdgeKind::Compression,
+                end_kind: EdgeKind::Compression,
+            });
+            let mut got = 0.0;
+            m.for_each_node(&ws, |x, w| got += w * f(x));
+            let want = quadrature::integrate(f, start, start + frac * length, 400, &fine);
+            let scale: f64 = frac
+                * length
+                * a.iter().map(|v| v.abs()).sum::<f64>()
+                * b.iter().map(|v| v.abs()).sum::<f64>();
+            assert!(
+                (got - want).abs() < 1e-14 * scale,
+                "fraction {frac}: {got} vs {want}"
+            );
+        }
     }
 
     /// Hat-weighted point pressures equal a brute-force quadrature of

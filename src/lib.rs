@@ -2,6 +2,7 @@
 //!
 //! One pipeline, one direction: scenario -> model (immutable) -> state ->
 //! integrator -> recorder -> files. Each stage lives in its own module.
+pub mod analysis;
 pub mod cli;
 pub mod contact;
 pub mod friction;

@@ -88,6 +88,26 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// What a recorded run shows: growing harmonics, beating, squeal,
+    /// settling, speed, torque, powers, admittance (verdict block first).
+    Analyze {
+        file: PathBuf,
+        /// Window start in seconds of motor time (default: the first sample).
+        #[arg(long)]
+        from: Option<f64>,
+        /// Window end in seconds (default: the last sample).
+        #[arg(long)]
+        to: Option<f64>,
+        /// Print JSON instead of the text report.
+        #[arg(long)]
+        json: bool,
+        /// Also write spectra, envelopes and harmonic amplitudes as MCAP topics (Foxglove Plot panels).
+        #[arg(long)]
+        write: Option<PathBuf>,
+        /// Squeal threshold in dB below the main peak.
+        #[arg(long, default_value_t = -40.0)]
+        squeal_threshold_db: f64,
+    },
     /// Plot a recorded run as SVG figures (speed, torque, stator modes, currents, contact).
     Plot {
         file: PathBuf,
@@ -274,6 +294,58 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 );
             } else {
                 print!("{}", report.to_text());
+            }
+            Ok(())
+        }
+        Command::Analyze {
+            file,
+            from,
+            to,
+            json,
+            write,
+            squeal_threshold_db,
+        } => {
+            for (name, v) in [("--from", from), ("--to", to)] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v >= 0.0) {
+                        return Err(CliError::Input(format!(
+                            "{name} = {v}: must be a finite time >= 0 (s)"
+                        )));
+                    }
+                }
+            }
+            if let (Some(a), Some(b)) = (from, to) {
+                if b <= a {
+                    return Err(CliError::Input(format!(
+                        "--to = {b} must be later than --from = {a}"
+                    )));
+                }
+            }
+            if !(squeal_threshold_db.is_finite() && squeal_threshold_db < 0.0) {
+                return Err(CliError::Input(format!(
+                    "--squeal-threshold-db = {squeal_threshold_db}: must be finite and < 0 (dB below the main peak)"
+                )));
+            }
+            let options = crate::analysis::AnalysisOptions {
+                from_s: from,
+                to_s: to,
+                squeal_threshold_db,
+                ..Default::default()
+            };
+            let report = crate::analysis::analyze(&file, &options).map_err(CliError::Input)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("serialises")
+                );
+            } else {
+                print!("{}", report.to_text());
+            }
+            if let Some(out) = write {
+                crate::analysis::write_mcap(&report, &out).map_err(CliError::Runtime)?;
+                if !json {
+                    println!("wrote {}", out.display());
+                }
             }
             Ok(())
         }

@@ -6,10 +6,12 @@ use plotters::prelude::*;
 
 use crate::record::read_messages;
 
-/// One figure: a title, a y-axis label and named series `(t_ms, value)`.
+/// One figure: a title, axis labels and named series `(x, y)`.
+#[derive(Clone)]
 struct Figure {
     file: &'static str,
     title: &'static str,
+    x_label: &'static str,
     y_label: &'static str,
     series: Vec<(String, Vec<(f64, f64)>)>,
 }
@@ -22,6 +24,75 @@ fn series(path: &Path, topic: &str, field: &str, scale: f64) -> Result<Vec<(f64,
         .collect())
 }
 
+const TIME: &str = "time [ms]";
+
+/// Figures of `usm analyze`'s report: spectra, the operating envelope per
+/// period and every stator harmonic's amplitude per period.
+fn analysis_figures(file: &Path) -> Result<Vec<Figure>, String> {
+    let r = crate::analysis::analyze(file, &crate::analysis::AnalysisOptions::default())?;
+    let f_max = 3.0 * r.excitation_frequency_hz;
+    let spectra = r
+        .spectra
+        .iter()
+        .map(|(name, f, l)| {
+            (
+                name.clone(),
+                f.iter()
+                    .zip(l)
+                    .filter(|(f, _)| **f <= f_max)
+                    .map(|(f, l)| (f * 1e-3, l.max(-160.0)))
+                    .collect(),
+            )
+        })
+        .collect();
+    let ms: Vec<f64> = r.period_end_s.iter().map(|t| t * 1e3).collect();
+    let envelope = vec![(
+        "operating envelope".to_string(),
+        ms.iter()
+            .zip(&r.envelope_m)
+            .map(|(t, a)| (*t, a * 1e6))
+            .collect(),
+    )];
+    let harmonics = r
+        .harmonics
+        .iter()
+        .filter(|h| h.body == "stator")
+        .map(|h| {
+            (
+                format!("stator {}", h.harmonic),
+                ms.iter()
+                    .zip(&h.per_period_m)
+                    .filter(|(_, a)| **a > 0.0)
+                    .map(|(t, a)| (*t, a.log10()))
+                    .collect(),
+            )
+        })
+        .collect();
+    Ok(vec![
+        Figure {
+            file: "spectra.svg",
+            title: "Spectra (Hann window, dB re each signal's peak at the excitation)",
+            x_label: "frequency [kHz]",
+            y_label: "dB",
+            series: spectra,
+        },
+        Figure {
+            file: "envelope.svg",
+            title: "Operating-mode envelope per excitation period",
+            x_label: TIME,
+            y_label: "um",
+            series: envelope,
+        },
+        Figure {
+            file: "harmonics.svg",
+            title: "Stator harmonic amplitudes per excitation period",
+            x_label: TIME,
+            y_label: "log10 amplitude [m]",
+            series: harmonics,
+        },
+    ])
+}
+
 /// Writes the standard figures of `file` into `dir`; returns the files written.
 pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
@@ -29,6 +100,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
         Figure {
             file: "speed.svg",
             title: "Rotor speed",
+            x_label: TIME,
             y_label: "rpm",
             series: vec![(
                 "speed".into(),
@@ -38,6 +110,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
         Figure {
             file: "torque.svg",
             title: "Contact torque (full ring)",
+            x_label: TIME,
             y_label: "N m",
             series: vec![
                 (
@@ -53,6 +126,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
         Figure {
             file: "stator.svg",
             title: "Stator operating pair",
+            x_label: TIME,
             y_label: "um",
             series: vec![
                 (
@@ -72,6 +146,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
         Figure {
             file: "currents.svg",
             title: "Electrode currents",
+            x_label: TIME,
             y_label: "A",
             series: vec![
                 (
@@ -87,6 +162,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
         Figure {
             file: "contact.svg",
             title: "Contact fraction",
+            x_label: TIME,
             y_label: "1",
             series: vec![
                 (
@@ -100,6 +176,13 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
             ],
         },
     ];
+    let mut figures = figures.to_vec();
+    // A run too short for the analysis (under one period, a few samples)
+    // still gets its time series.
+    match analysis_figures(file) {
+        Ok(extra) => figures.extend(extra),
+        Err(e) => eprintln!("usm plot: no spectra, envelope or harmonic figures: {e}"),
+    }
     let mut written = Vec::new();
     for fig in &figures {
         let out = dir.join(fig.file);
@@ -148,7 +231,7 @@ fn draw(out: &Path, fig: &Figure) -> Result<(), Box<dyn std::error::Error>> {
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
     chart
         .configure_mesh()
-        .x_desc("time [ms]")
+        .x_desc(fig.x_label)
         .y_desc(fig.y_label)
         .draw()?;
     let colours = [BLUE, RED, GREEN, MAGENTA, BLACK];

@@ -1,0 +1,1127 @@
+//! `usm analyze`: what a recorded run shows (seed Chapter 4's questions).
+//!
+//! One streaming pass over the MCAP file keeps only the numeric columns of the
+//! analysis window; then, over that window:
+//! - modal content: every stator and rotor harmonic's amplitude per
+//!   excitation period (largest `sqrt(cos^2 + sin^2)` in the period), which
+//!   harmonics grow, their fitted exponential rate, dominant frequency and when
+//!   they exceed a fraction of the operating amplitude;
+//! - beating: the operating pair's envelope, its modulation depth, beat
+//!   frequency, side peaks around the excitation, decay rate of the beat;
+//! - squeal: spectral components above a threshold that are not multiples of
+//!   the excitation frequency, in the stator modes, the probes and the currents;
+//! - settling of speed, torque and operating amplitude;
+//! - means and fluctuations of speed and torque, active input power (seed
+//!   2.106 / 4.7), output power, efficiency, reactive power (2.109) and its
+//!   fundamental (2.111), fundamental admittances (2.98), current phase
+//!   deviation (4.11).
+
+pub mod spectrum;
+
+use std::ops::ControlFlow;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::record::{for_each_message, McapSummary, RecordError};
+use spectrum::{demodulated_amplitude, fit_line, phasor, Peak, Spectrum};
+
+/// What to analyse and the thresholds of the verdicts.
+#[derive(Debug, Clone)]
+pub struct AnalysisOptions {
+    /// Window (s); `None`: from the first / to the last sample.
+    pub from_s: Option<f64>,
+    pub to_s: Option<f64>,
+    /// Squeal: components above this level relative to the signal's main
+    /// peak (dB) that are not multiples of the excitation frequency.
+    pub squeal_threshold_db: f64,
+    /// A harmonic "exceeds" when its amplitude passes this fraction of the
+    /// operating amplitude.
+    pub exceed_fraction: f64,
+    /// Settled from the first period after which the per-period mean varies
+    /// by less than this fraction of its scale, over at least
+    /// `settle_periods` periods.
+    pub settle_tolerance: f64,
+    pub settle_periods: usize,
+}
+
+impl Default for AnalysisOptions {
+    fn default() -> Self {
+        Self {
+            from_s: None,
+            to_s: None,
+            squeal_threshold_db: -40.0,
+            exceed_fraction: 0.1,
+            settle_tolerance: 0.01,
+            settle_periods: 10,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct ModesMsg {
+    q_m: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct RotorMsg {
+    speed_rpm: f64,
+    torque_nm: f64,
+}
+
+#[derive(Deserialize)]
+struct ElectricalMsg {
+    voltage_a_v: f64,
+    voltage_b_v: f64,
+    current_a_a: f64,
+    current_b_a: f64,
+    output_power_w: f64,
+    frequency_hz: f64,
+}
+
+#[derive(Deserialize)]
+struct ProbesMsg {
+    stator_displacement_m: Vec<f64>,
+}
+
+/// The numeric columns of the window, one row per sample time.
+#[derive(Debug, Default)]
+struct Columns {
+    stator_t: Vec<f64>,
+    stator: Vec<Vec<f64>>,
+    rotor: Vec<Vec<f64>>,
+    rotor_t: Vec<f64>,
+    speed: Vec<f64>,
+    torque: Vec<f64>,
+    elec_t: Vec<f64>,
+    va: Vec<f64>,
+    vb: Vec<f64>,
+    ia: Vec<f64>,
+    ib: Vec<f64>,
+    p_out: Vec<f64>,
+    freq: Vec<f64>,
+    probe_t: Vec<f64>,
+    probe: Vec<f64>,
+    rotor_modes_t: Vec<f64>,
+}
+
+/// Amplitude history and verdict of one harmonic.
+#[derive(Debug, Clone, Serialize)]
+pub struct HarmonicReport {
+    pub body: &'static str,
+    pub harmonic: usize,
+    /// Amplitude in the first and last period of the window, and the largest (m).
+    pub first_m: f64,
+    pub last_m: f64,
+    pub max_m: f64,
+    /// Fitted exponential rate over the window (1/s; negative: decays).
+    pub rate_1_s: f64,
+    /// Whether it grows by more than a decade inside the window, with the rate
+    /// fitted on that growth, its dominant frequency and when it passes the
+    /// stated fraction of the operating amplitude.
+    pub grows: bool,
+    pub growth_rate_1_s: Option<f64>,
+    pub frequency_hz: Option<f64>,
+    pub exceeds_at_s: Option<f64>,
+    /// Amplitude per excitation period (period end times in
+    /// [`Report::period_end_s`]).
+    #[serde(skip)]
+    pub per_period_m: Vec<f64>,
+}
+
+/// A spectral component.
+#[derive(Debug, Clone, Serialize)]
+pub struct Component {
+    pub source: String,
+    pub frequency_hz: f64,
+    /// Level relative to the main peak of that source (dB).
+    pub level_db: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BeatReport {
+    /// `(max - min) / (max + min)` of the per-period operating envelope.
+    pub modulation_depth: f64,
+    pub beat_frequency_hz: Option<f64>,
+    /// Exponential rate of the beat's amplitude (1/s; negative: decays).
+    pub beat_rate_1_s: Option<f64>,
+    /// `sustained`, `decaying`, `growing` or `none`.
+    pub verdict: String,
+    /// Side peaks around the excitation in the operating coordinate.
+    pub side_peaks: Vec<Component>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Settling {
+    pub quantity: &'static str,
+    pub settled: bool,
+    pub from_s: Option<f64>,
+    /// Spread of the per-period mean after `from_s`, relative to its scale.
+    pub spread: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Electrode {
+    pub name: &'static str,
+    pub voltage_amplitude_v: f64,
+    pub current_amplitude_a: f64,
+    /// Fundamental admittance (2.98): `|I1| / |V1|` and the phase of the current
+    /// fundamental relative to the voltage's (degrees).
+    pub admittance_s: f64,
+    pub admittance_phase_deg: f64,
+    /// Phase of the current in the seed's convention (4.10): `I_A = I sin(Omega t + alpha_A)`,
+    /// `I_B = I cos(Omega t + alpha_B)` (degrees).
+    pub current_phase_deg: f64,
+    pub active_power_w: f64,
+    pub apparent_power_va: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub file: String,
+    pub status: String,
+    /// Set when the file ends early (killed writer): what was read, and where it ended.
+    pub truncated: Option<String>,
+    pub from_s: f64,
+    pub to_s: f64,
+    pub excitation_frequency_hz: f64,
+    /// Strongest spectral peak of the operating coordinate (measured, Hz).
+    pub operating_peak_hz: Option<f64>,
+    pub periods: usize,
+    pub notes: Vec<String>,
+    pub operating_harmonic: usize,
+    pub mean_speed_rpm: f64,
+    pub speed_std_rpm: f64,
+    pub mean_torque_nm: f64,
+    pub torque_std_nm: f64,
+    pub input_power_w: f64,
+    pub output_power_w: f64,
+    pub efficiency: f64,
+    pub reactive_power_var: f64,
+    pub fundamental_reactive_power_var: f64,
+    pub current_phase_deviation_deg: f64,
+    pub electrodes: Vec<Electrode>,
+    pub harmonics: Vec<HarmonicReport>,
+    pub beating: BeatReport,
+    pub squeal: Vec<Component>,
+    pub settling: Vec<Settling>,
+    /// Period end times of the per-period series (s).
+    #[serde(skip)]
+    pub period_end_s: Vec<f64>,
+    /// Operating envelope per period (m).
+    #[serde(skip)]
+    pub envelope_m: Vec<f64>,
+    /// Spectra for plots and `--write`: name, frequencies (Hz), level (dB re main peak).
+    #[serde(skip)]
+    pub spectra: Vec<(String, Vec<f64>, Vec<f64>)>,
+}
+
+fn decode_error(path: &Path, topic: &str, t: u64, e: serde_json::Error) -> String {
+    format!(
+        "{}: message on {topic} at t = {:.9} s does not have the fields usm analyze needs: {e}",
+        path.display(),
+        t as f64 * 1e-9
+    )
+}
+
+/// Reads the window of `path` into columns; a file that ends early keeps
+/// what it holds and says where it ended.
+fn read_columns(
+    path: &Path,
+    from_ns: u64,
+    to_ns: u64,
+) -> Result<(Columns, Option<String>), String> {
+    let mut c = Columns::default();
+    let mut failure: Option<String> = None;
+    let mut last_ns = 0u64;
+    let result = for_each_message(path, None, |m| {
+        if m.time_ns < from_ns || m.time_ns > to_ns {
+            return ControlFlow::Continue(());
+        }
+        last_ns = last_ns.max(m.time_ns);
+        let t = m.time_ns as f64 * 1e-9;
+        let r: Result<(), serde_json::Error> = match m.topic {
+            "/stator/modes" => m.json::<ModesMsg>().map(|v| {
+                c.stator_t.push(t);
+                c.stator.push(v.q_m);
+            }),
+            "/rotor/modes" => m.json::<ModesMsg>().map(|v| {
+                c.rotor_modes_t.push(t);
+                c.rotor.push(v.q_m);
+            }),
+            "/rotor/state" => m.json::<RotorMsg>().map(|v| {
+                c.rotor_t.push(t);
+                c.speed.push(v.speed_rpm);
+                c.torque.push(v.torque_nm);
+            }),
+            "/electrical" => m.json::<ElectricalMsg>().map(|v| {
+                c.elec_t.push(t);
+                c.va.push(v.voltage_a_v);
+                c.vb.push(v.voltage_b_v);
+                c.ia.push(v.current_a_a);
+                c.ib.push(v.current_b_a);
+                c.p_out.push(v.output_power_w);
+                c.freq.push(v.frequency_hz);
+            }),
+            "/probes" => m.json::<ProbesMsg>().map(|v| {
+                c.probe_t.push(t);
+                c.probe
+                    .push(v.stator_displacement_m.first().copied().unwrap_or(0.0));
+            }),
+            _ => Ok(()),
+        };
+        match r {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                failure = Some(decode_error(path, m.topic, m.time_ns, e));
+                ControlFlow::Break(())
+            }
+        }
+    });
+    if let Some(f) = failure {
+        return Err(f);
+    }
+    let truncated = match result {
+        Ok(_) => None,
+        Err(e @ RecordError::Io { .. }) | Err(e @ RecordError::Mcap { .. })
+            if !c.stator_t.is_empty() =>
+        {
+            Some(format!(
+                "the file ends early ({e}); analysed the {} complete samples up to t = {:.6} ms",
+                c.stator_t.len(),
+                last_ns as f64 * 1e-6
+            ))
+        }
+        Err(e) => return Err(e.to_string()),
+    };
+    Ok((c, truncated))
+}
+
+/// Uniform sampling interval of `t` (s), or an error naming the topic.
+fn sampling_interval(t: &[f64], topic: &str) -> Result<f64, String> {
+    if t.len() < 8 {
+        return Err(format!(
+            "{topic}: {} samples in the window; usm analyze needs at least 8",
+            t.len()
+        ));
+    }
+    Ok((t[t.len() - 1] - t[0]) / (t.len() - 1) as f64)
+}
+
+/// Per-period groups of sample indices: period `k` covers
+/// `[t0 + k T, t0 + (k + 1) T)`; only whole periods.
+fn periods(t: &[f64], period_s: f64) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    if t.is_empty() || period_s <= 0.0 {
+        return out;
+    }
+    let t0 = t[0];
+    let mut start = 0;
+    let mut k = 1.0;
+    for (i, &ti) in t.iter().enumerate() {
+        // Half a sample's tolerance against rounding of the recorded times.
+        if ti >= t0 + k * period_s - 1e-12 {
+            out.push(start..i);
+            start = i;
+            k += 1.0;
+        }
+    }
+    out
+}
+
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let v = x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n;
+    (m, v.sqrt())
+}
+
+/// Settling of a per-period series (see [`AnalysisOptions`]).
+fn settling(
+    quantity: &'static str,
+    per_period: &[f64],
+    ends: &[f64],
+    floor: f64,
+    o: &AnalysisOptions,
+) -> Settling {
+    let n = per_period.len();
+    let mut from = None;
+    let mut spread = f64::INFINITY;
+    if n > o.settle_periods {
+        // Scan from the end: the longest tail whose spread stays in the band.
+        let (mut lo, mut hi) = (per_period[n - 1], per_period[n - 1]);
+        let mut best = None;
+        for k in (0..n).rev() {
+            lo = lo.min(per_period[k]);
+            hi = hi.max(per_period[k]);
+            let scale = per_period[n - 1].abs().max(floor);
+            if hi - lo > o.settle_tolerance * scale {
+                break;
+            }
+            best = Some(k);
+            spread = (hi - lo) / scale;
+        }
+        if let Some(k) = best {
+            if n - k >= o.settle_periods {
+                from = Some(if k == 0 {
+                    ends[0] - (ends.get(1).copied().unwrap_or(ends[0]) - ends[0])
+                } else {
+                    ends[k - 1]
+                });
+            }
+        }
+    }
+    Settling {
+        quantity,
+        settled: from.is_some(),
+        from_s: from,
+        spread,
+    }
+}
+
+fn db(ratio: f64) -> f64 {
+    20.0 * ratio.max(1e-300).log10()
+}
+
+/// Is `f` within `tol` of a positive multiple of `f0`?
+fn is_multiple(f: f64, f0: f64, tol: f64) -> bool {
+    let n = (f / f0).round();
+    n >= 1.0 && (f - n * f0).abs() <= tol
+}
+
+/// Components of `x` above `threshold_db` re its main peak that are not
+/// multiples of `f0`.
+fn non_harmonic_components(
+    source: &str,
+    s: &Spectrum,
+    main: f64,
+    f0: f64,
+    threshold_db: f64,
+) -> Vec<Component> {
+    let tol = (2.5 * s.resolution_hz()).max(1e-3 * f0);
+    let min_f = 2.5 * s.resolution_hz();
+    s.peaks(main * 10f64.powf(threshold_db / 20.0), min_f)
+        .into_iter()
+        .filter(|p| !is_multiple(p.frequency_hz, f0, tol))
+        .map(|p| Component {
+            source: source.to_string(),
+            frequency_hz: p.frequency_hz,
+            level_db: db(p.amplitude / main),
+        })
+        .collect()
+}
+
+/// Operating harmonic from the file's scenario attachment.
+fn operating_harmonic(path: &Path) -> Result<usize, String> {
+    let bytes = crate::record::read_attachment(path, "scenario.toml").map_err(|e| {
+        format!(
+            "{e}: usm analyze needs the run's scenario.toml attachment (the operating harmonic)"
+        )
+    })?;
+    let text = String::from_utf8_lossy(&bytes);
+    let sc = crate::scenario::Scenario::from_toml_str(&text, "scenario.toml attachment")
+        .map_err(|e| e.to_string())?;
+    Ok(sc.model.n_waves as usize)
+}
+
+/// Harmonic `j`'s amplitude per period from flat coefficient rows.
+fn harmonic_per_period(rows: &[Vec<f64>], groups: &[std::ops::Range<usize>], j: usize) -> Vec<f64> {
+    groups
+        .iter()
+        .map(|g| {
+            rows[g.clone()]
+                .iter()
+                .map(|q| {
+                    let (a, b) = (
+                        q.get(2 * j - 1).copied().unwrap_or(0.0),
+                        q.get(2 * j).copied().unwrap_or(0.0),
+                    );
+                    a.hypot(b)
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+/// Exponential rate of `amp` over `ends` (log-linear least squares on the
+/// positive values).
+fn log_rate(ends: &[f64], amp: &[f64]) -> f64 {
+    let (x, y): (Vec<f64>, Vec<f64>) = ends
+        .iter()
+        .zip(amp)
+        .filter(|(_, a)| **a > 0.0)
+        .map(|(t, a)| (*t, a.ln()))
+        .unzip();
+    fit_line(&x, &y).1
+}
+
+/// Growth within the window: from the lowest amplitude before the largest to
+/// the largest, if that is more than a decade over at least five periods; the
+/// rate is fitted on the middle 80 % of that rise (in logarithm).
+fn growth_segment(ends: &[f64], amp: &[f64]) -> Option<(f64, std::ops::Range<usize>)> {
+    let n = amp.len();
+    if n < 5 {
+        return None;
+    }
+    let k_max = (0..n).max_by(|&a, &b| amp[a].total_cmp(&amp[b]))?;
+    let k_min = (0..=k_max).min_by(|&a, &b| amp[a].total_cmp(&amp[b]))?;
+    if k_max < k_min + 5
+        || amp[k_min].is_nan()
+        || amp[k_min] <= 0.0
+        || amp[k_max] < 10.0 * amp[k_min]
+    {
+        return None;
+    }
+    let (l0, l1) = (amp[k_min].ln(), amp[k_max].ln());
+    let (lo, hi) = (l0 + 0.1 * (l1 - l0), l1 - 0.1 * (l1 - l0));
+    let idx: Vec<usize> = (k_min..=k_max)
+        .filter(|&k| amp[k] > 0.0 && amp[k].ln() >= lo && amp[k].ln() <= hi)
+        .collect();
+    if idx.len() < 3 {
+        return None;
+    }
+    let x: Vec<f64> = idx.iter().map(|&k| ends[k]).collect();
+    let y: Vec<f64> = idx.iter().map(|&k| amp[k].ln()).collect();
+    Some((fit_line(&x, &y).1, k_min..k_max + 1))
+}
+
+/// Analyses `path` over the window of `o`.
+pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
+    let summary = McapSummary::read(path);
+    let status = match &summary {
+        Ok(s) => s
+            .run_status()
+            .map(|r| r.as_str().to_string())
+            .unwrap_or_else(|| "unknown".into()),
+        Err(RecordError::Io { .. }) => {
+            return Err(summary.err().map(|e| e.to_string()).unwrap_or_default())
+        }
+        Err(_) => "truncated".into(),
+    };
+    let n_op = operating_harmonic(path)?;
+    let from_ns = o.from_s.map_or(0, |t| (t.max(0.0) * 1e9).round() as u64);
+    let to_ns = o
+        .to_s
+        .map_or(u64::MAX, |t| (t.max(0.0) * 1e9).round() as u64);
+    let (c, truncated) = read_columns(path, from_ns, to_ns)?;
+    for (topic, t) in [
+        ("/stator/modes", &c.stator_t),
+        ("/rotor/state", &c.rotor_t),
+        ("/electrical", &c.elec_t),
+    ] {
+        if t.is_empty() {
+            return Err(format!(
+                "{}: no {topic} messages in the window: usm analyze needs /stator/modes, /rotor/state and /electrical",
+                path.display()
+            ));
+        }
+    }
+    let mut notes = Vec::new();
+    let dt = sampling_interval(&c.stator_t, "/stator/modes")?;
+    let (f0, _) = mean_std(&c.freq);
+    let (fmin, fmax) = c
+        .freq
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if fmax - fmin > 1e-3 * f0 {
+        notes.push(format!(
+            "the excitation frequency varies in the window ({:.1} to {:.1} Hz): fundamentals and multiples use the mean {:.1} Hz",
+            fmin, fmax, f0
+        ));
+    }
+    let period = 1.0 / f0;
+    let groups = periods(&c.stator_t, period);
+    let ends: Vec<f64> = groups
+        .iter()
+        .map(|g| c.stator_t[g.start] + period)
+        .collect();
+
+    // Modal content.
+    let op_amp: Vec<f64> = harmonic_per_period(&c.stator, &groups, n_op);
+    let op_level = op_amp.iter().cloned().fold(0.0, f64::max);
+    let mut harmonics = Vec::new();
+    let mut spectra = Vec::new();
+    for (body, rows, t) in [
+        ("stator", &c.stator, &c.stator_t),
+        ("rotor", &c.rotor, &c.rotor_modes_t),
+    ] {
+        if rows.is_empty() {
+            continue;
+        }
+        let groups_b = periods(t, period);
+        let ends_b: Vec<f64> = groups_b.iter().map(|g| t[g.start] + period).collect();
+        let nh = (rows[0].len().saturating_sub(1)) / 2;
+        for j in 1..=nh {
+            let amp = harmonic_per_period(rows, &groups_b, j);
+            if amp.is_empty() {
+                continue;
+            }
+            let growth = growth_segment(&ends_b, &amp);
+            let exceeds_at_s = ends_b
+                .iter()
+                .zip(&amp)
+                .find(|(_, a)| op_level > 0.0 && **a > o.exceed_fraction * op_level)
+                .map(|(t, _)| *t);
+            let frequency_hz = growth.as_ref().and_then(|(_, seg)| {
+                let lo = groups_b[seg.start].start;
+                let hi = groups_b[seg.end - 1].end;
+                let x: Vec<f64> = rows[lo..hi]
+                    .iter()
+                    .map(|q| q.get(2 * j - 1).copied().unwrap_or(0.0))
+                    .collect();
+                (x.len() >= 8).then(|| {
+                    let s = Spectrum::new(&x, dt);
+                    s.peaks(0.0, 0.0).first().map(|p| p.frequency_hz)
+                })?
+            });
+            harmonics.push(HarmonicReport {
+                body,
+                harmonic: j,
+                first_m: amp[0],
+                last_m: *amp.last().unwrap_or(&0.0),
+                max_m: amp.iter().cloned().fold(0.0, f64::max),
+                rate_1_s: log_rate(&ends_b, &amp),
+                grows: growth.is_some() && !(body == "stator" && j == n_op),
+                growth_rate_1_s: growth.as_ref().map(|g| g.0),
+                frequency_hz,
+                exceeds_at_s: if body == "stator" && j == n_op {
+                    None
+                } else {
+                    exceeds_at_s
+                },
+                per_period_m: amp,
+            });
+        }
+    }
+
+    // Beating: envelope of the operating pair.
+    let env_samples: Vec<f64> = c
+        .stator
+        .iter()
+        .map(|q| {
+            q.get(2 * n_op - 1)
+                .copied()
+                .unwrap_or(0.0)
+                .hypot(q.get(2 * n_op).copied().unwrap_or(0.0))
+        })
+        .collect();
+    let (emax, emin) = op_amp
+        .iter()
+        .fold((0.0f64, f64::INFINITY), |(a, b), &v| (a.max(v), b.min(v)));
+    let depth = if emax + emin > 0.0 {
+        (emax - emin) / (emax + emin)
+    } else {
+        0.0
+    };
+    let op_cos: Vec<f64> = c
+        .stator
+        .iter()
+        .map(|q| q.get(2 * n_op - 1).copied().unwrap_or(0.0))
+        .collect();
+    let op_spec = Spectrum::new(&op_cos, dt);
+    let op_main = op_spec.amplitude_at(f0).max(1e-300);
+    let side_peaks: Vec<Component> = op_spec
+        .peaks(op_main * 1e-3, 2.5 * op_spec.resolution_hz())
+        .into_iter()
+        .filter(|p| {
+            let d = (p.frequency_hz - f0).abs();
+            d > 2.5 * op_spec.resolution_hz() && d < 0.25 * f0
+        })
+        .take(2)
+        .map(|p| Component {
+            source: "stator operating mode".into(),
+            frequency_hz: p.frequency_hz,
+            level_db: db(p.amplitude / op_main),
+        })
+        .collect();
+    let (beat_frequency_hz, beat_rate_1_s) = if depth > 1e-3 && env_samples.len() >= 64 {
+        let env_spec = Spectrum::new(&env_samples, dt);
+        let beat: Option<Peak> = env_spec
+            .peaks(0.0, 1.5 * env_spec.resolution_hz())
+            .into_iter()
+            .find(|p| p.frequency_hz < 0.5 * f0);
+        // Rate of the beat's amplitude: the envelope demodulated at the beat
+        // frequency over one beat period, log-linear fit.
+        let rate = beat.and_then(|p| {
+            let z = demodulated_amplitude(&env_samples, c.stator_t[0], dt, p.frequency_hz);
+            let (x, y): (Vec<f64>, Vec<f64>) = z
+                .into_iter()
+                .filter(|(_, a)| *a > 0.0)
+                .map(|(t, a)| (t, a.ln()))
+                .unzip();
+            (x.len() >= 8).then(|| fit_line(&x, &y).1)
+        });
+        (beat.map(|p| p.frequency_hz), rate)
+    } else {
+        (None, None)
+    };
+    let window = c.stator_t[c.stator_t.len() - 1] - c.stator_t[0];
+    let beat_verdict = match beat_rate_1_s {
+        _ if depth < 0.01 => "none",
+        Some(r) if r * window < -0.2 => "decaying",
+        Some(r) if r * window > 0.2 => "growing",
+        Some(_) => "sustained",
+        None => "none",
+    }
+    .to_string();
+
+    // Squeal.
+    let mut squeal = Vec::new();
+    if op_main > 1e-299 {
+        for (j, h) in harmonics.iter().enumerate() {
+            if h.body != "stator" {
+                continue;
+            }
+            let x: Vec<f64> = c
+                .stator
+                .iter()
+                .map(|q| q.get(2 * h.harmonic - 1).copied().unwrap_or(0.0))
+                .collect();
+            let s = Spectrum::new(&x, dt);
+            let _ = j;
+            squeal.extend(non_harmonic_components(
+                &format!("stator harmonic {}", h.harmonic),
+                &s,
+                op_main,
+                f0,
+                o.squeal_threshold_db,
+            ));
+        }
+    }
+    if c.probe.len() >= 8 {
+        let s = Spectrum::new(&c.probe, dt);
+        let main = s.amplitude_at(f0).max(1e-300);
+        squeal.extend(non_harmonic_components(
+            "probe 1 stator displacement",
+            &s,
+            main,
+            f0,
+            o.squeal_threshold_db,
+        ));
+        spectra.push(spectrum_db("probe 1 stator displacement", &s, main));
+    }
+    let dt_e = sampling_interval(&c.elec_t, "/electrical")?;
+    for (name, x) in [("current A", &c.ia), ("current B", &c.ib)] {
+        let s = Spectrum::new(x, dt_e);
+        let main = s.amplitude_at(f0).max(1e-300);
+        squeal.extend(non_harmonic_components(
+            name,
+            &s,
+            main,
+            f0,
+            o.squeal_threshold_db,
+        ));
+        if name == "current A" {
+            spectra.push(spectrum_db(name, &s, main));
+        }
+    }
+    // Sidebands of a detected beat (multiples of the excitation plus or minus
+    // one or two beat frequencies) are the beat's, not squeal.
+    if let (Some(fb), true) = (beat_frequency_hz, beat_verdict != "none") {
+        let tol = 2.5 * op_spec.resolution_hz();
+        squeal.retain(|c| {
+            let n = (c.frequency_hz / f0).round();
+            !(n >= 1.0
+                && [-2.0, -1.0, 1.0, 2.0]
+                    .iter()
+                    .any(|k| (c.frequency_hz - (n * f0 + k * fb)).abs() <= tol))
+        });
+    }
+    squeal.sort_by(|a, b| b.level_db.total_cmp(&a.level_db));
+    spectra.insert(0, spectrum_db("stator operating mode", &op_spec, op_main));
+
+    // Means and settling.
+    let (mean_speed_rpm, speed_std_rpm) = mean_std(&c.speed);
+    let (mean_torque_nm, torque_std_nm) = mean_std(&c.torque);
+    let rotor_groups = periods(&c.rotor_t, period);
+    let rotor_ends: Vec<f64> = rotor_groups
+        .iter()
+        .map(|g| c.rotor_t[g.start] + period)
+        .collect();
+    let per = |x: &[f64], g: &[std::ops::Range<usize>]| -> Vec<f64> {
+        g.iter().map(|r| mean_std(&x[r.clone()]).0).collect()
+    };
+    let settling = vec![
+        settling("speed", &per(&c.speed, &rotor_groups), &rotor_ends, 1.0, o),
+        settling(
+            "torque",
+            &per(&c.torque, &rotor_groups),
+            &rotor_ends,
+            1e-3,
+            o,
+        ),
+        settling("operating amplitude", &op_amp, &ends, 1e-9, o),
+    ];
+
+    // Electrical figures over whole periods at the end of the window.
+    let samples_per_period = period / dt_e;
+    let k_periods = ((c.elec_t.len() as f64) / samples_per_period).floor();
+    if k_periods < 1.0 {
+        return Err(format!(
+            "{}: the window holds less than one excitation period of /electrical",
+            path.display()
+        ));
+    }
+    let n_e = ((k_periods * samples_per_period).round() as usize).min(c.elec_t.len());
+    let e0 = c.elec_t.len() - n_e;
+    let t0 = c.elec_t[e0];
+    let mut electrodes = Vec::new();
+    for (name, v, i, is_a) in [("A", &c.va, &c.ia, true), ("B", &c.vb, &c.ib, false)] {
+        let (v, i) = (&v[e0..], &i[e0..]);
+        let vp = phasor(v, t0, dt_e, f0);
+        let ip = phasor(i, t0, dt_e, f0);
+        let p = v.iter().zip(i).map(|(a, b)| a * b).sum::<f64>() / n_e as f64;
+        let rms = |x: &[f64]| (x.iter().map(|a| a * a).sum::<f64>() / n_e as f64).sqrt();
+        let y = ip / vp;
+        // (4.10): I_A against sin(Omega t), I_B against cos(Omega t).
+        let alpha = ip.arg()
+            + if is_a {
+                std::f64::consts::FRAC_PI_2
+            } else {
+                0.0
+            };
+        electrodes.push(Electrode {
+            name,
+            voltage_amplitude_v: vp.norm(),
+            current_amplitude_a: ip.norm(),
+            admittance_s: y.norm(),
+            admittance_phase_deg: y.arg().to_degrees(),
+            current_phase_deg: wrap_deg(alpha.to_degrees()),
+            active_power_w: p,
+            apparent_power_va: rms(v) * rms(i),
+        });
+    }
+    let input_power_w: f64 = electrodes.iter().map(|e| e.active_power_w).sum();
+    let reactive_power_var: f64 = electrodes
+        .iter()
+        .map(|e| {
+            (e.apparent_power_va.powi(2) - e.active_power_w.powi(2))
+                .max(0.0)
+                .sqrt()
+        })
+        .sum();
+    let fundamental_reactive_power_var: f64 = electrodes
+        .iter()
+        .map(|e| {
+            0.5 * e.voltage_amplitude_v
+                * e.current_amplitude_a
+                * e.admittance_phase_deg.to_radians().sin()
+        })
+        .sum();
+    let current_phase_deviation_deg =
+        wrap_deg(electrodes[0].current_phase_deg - electrodes[1].current_phase_deg);
+    let output_power_w = mean_std(&c.p_out[e0..]).0;
+
+    Ok(Report {
+        file: path.display().to_string(),
+        status,
+        truncated,
+        from_s: c.stator_t[0],
+        to_s: c.stator_t[c.stator_t.len() - 1],
+        excitation_frequency_hz: f0,
+        operating_peak_hz: op_spec.peaks(0.0, 0.0).first().map(|p| p.frequency_hz),
+        periods: groups.len(),
+        notes,
+        operating_harmonic: n_op,
+        mean_speed_rpm,
+        speed_std_rpm,
+        mean_torque_nm,
+        torque_std_nm,
+        input_power_w,
+        output_power_w,
+        efficiency: if input_power_w > 0.0 {
+            output_power_w / input_power_w
+        } else {
+            0.0
+        },
+        reactive_power_var,
+        fundamental_reactive_power_var,
+        current_phase_deviation_deg,
+        electrodes,
+        harmonics,
+        beating: BeatReport {
+            modulation_depth: depth,
+            beat_frequency_hz,
+            beat_rate_1_s,
+            verdict: beat_verdict,
+            side_peaks,
+        },
+        squeal,
+        settling,
+        period_end_s: ends,
+        envelope_m: op_amp,
+        spectra,
+    })
+}
+
+fn spectrum_db(name: &str, s: &Spectrum, main: f64) -> (String, Vec<f64>, Vec<f64>) {
+    (
+        name.to_string(),
+        s.frequencies_hz.clone(),
+        s.amplitudes.iter().map(|a| db(a / main)).collect(),
+    )
+}
+
+fn wrap_deg(a: f64) -> f64 {
+    let w = (a + 180.0).rem_euclid(360.0) - 180.0;
+    if w == -180.0 {
+        180.0
+    } else {
+        w
+    }
+}
+
+impl Report {
+    /// The text report: the verdict block first, then the figures.
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "usm analyze: {} ({}), {:.4} .. {:.4} ms, {} periods of {:.1} Hz",
+            self.file,
+            self.status,
+            self.from_s * 1e3,
+            self.to_s * 1e3,
+            self.periods,
+            self.excitation_frequency_hz
+        );
+        if let Some(f) = self.operating_peak_hz {
+            let _ = writeln!(s, "operating mode peaks at {:.2} Hz", f);
+        }
+        if let Some(t) = &self.truncated {
+            let _ = writeln!(s, "truncated: {t}");
+        }
+        for n in &self.notes {
+            let _ = writeln!(s, "note: {n}");
+        }
+        let _ = writeln!(s, "verdict");
+        let b = &self.beating;
+        let _ = writeln!(
+            s,
+            "  beating            {} (modulation depth {:.3}{}{})",
+            b.verdict,
+            b.modulation_depth,
+            b.beat_frequency_hz
+                .map(|f| format!(", beat {:.3} kHz", f * 1e-3))
+                .unwrap_or_default(),
+            b.beat_rate_1_s
+                .map(|r| format!(", beat amplitude rate {r:.0} 1/s"))
+                .unwrap_or_default()
+        );
+        let growing: Vec<&HarmonicReport> = self.harmonics.iter().filter(|h| h.grows).collect();
+        if growing.is_empty() {
+            let _ = writeln!(s, "  growing harmonics  none");
+        } else {
+            for h in growing {
+                let _ = writeln!(
+                    s,
+                    "  growing harmonic   {} {}: {:.0} 1/s{}{}, {:.3e} -> {:.3e} m",
+                    h.body,
+                    h.harmonic,
+                    h.growth_rate_1_s.unwrap_or(f64::NAN),
+                    h.frequency_hz
+                        .map(|f| format!(" at {:.2} kHz", f * 1e-3))
+                        .unwrap_or_default(),
+                    h.exceeds_at_s
+                        .map(|t| format!(
+                            ", above {:.0} % of the operating amplitude from {:.4} ms",
+                            100.0 * 0.1,
+                            t * 1e3
+                        ))
+                        .unwrap_or_default(),
+                    h.first_m,
+                    h.last_m
+                );
+            }
+        }
+        if self.squeal.is_empty() {
+            let _ = writeln!(s, "  squeal             none");
+        } else {
+            for c in self.squeal.iter().take(6) {
+                let _ = writeln!(
+                    s,
+                    "  squeal             {:.3} kHz at {:.1} dB ({})",
+                    c.frequency_hz * 1e-3,
+                    c.level_db,
+                    c.source
+                );
+            }
+            if self.squeal.len() > 6 {
+                let _ = writeln!(
+                    s,
+                    "  squeal             ... {} components in all",
+                    self.squeal.len()
+                );
+            }
+        }
+        for st in &self.settling {
+            let _ = writeln!(
+                s,
+                "  settled            {}: {}",
+                st.quantity,
+                match st.from_s {
+                    Some(t) => format!("yes, from {:.4} ms (spread {:.1e})", t * 1e3, st.spread),
+                    None => "no".to_string(),
+                }
+            );
+        }
+        let _ = writeln!(s, "figures");
+        let _ = writeln!(
+            s,
+            "  speed              {:.3} rpm (std {:.3})",
+            self.mean_speed_rpm, self.speed_std_rpm
+        );
+        let _ = writeln!(
+            s,
+            "  torque             {:.5} N m (std {:.5})",
+            self.mean_torque_nm, self.torque_std_nm
+        );
+        let _ = writeln!(
+            s,
+            "  input power        {:.4} W active, {:.4} var reactive (2.109), {:.4} var fundamental (2.111)",
+            self.input_power_w, self.reactive_power_var, self.fundamental_reactive_power_var
+        );
+        let _ = writeln!(
+            s,
+            "  output power       {:.4} W, efficiency {:.4}",
+            self.output_power_w, self.efficiency
+        );
+        for e in &self.electrodes {
+            let _ = writeln!(
+                s,
+                "  electrode {}        |V1| {:.2} V, |I1| {:.4} A, admittance {:.4e} S at {:.2} deg, current phase {:.2} deg",
+                e.name,
+                e.voltage_amplitude_v,
+                e.current_amplitude_a,
+                e.admittance_s,
+                e.admittance_phase_deg,
+                e.current_phase_deg
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  current phase deviation {:.3} deg (4.11)",
+            self.current_phase_deviation_deg
+        );
+        for c in &self.beating.side_peaks {
+            let _ = writeln!(
+                s,
+                "  side peak          {:.3} kHz at {:.1} dB of the main peak",
+                c.frequency_hz * 1e-3,
+                c.level_db
+            );
+        }
+        let _ = writeln!(
+            s,
+            "harmonics (amplitude per period: first, last, max; window rate)"
+        );
+        for h in &self.harmonics {
+            let _ = writeln!(
+                s,
+                "  {:6} {:2}  {:10.3e} {:10.3e} {:10.3e}  {:9.0} 1/s{}",
+                h.body,
+                h.harmonic,
+                h.first_m,
+                h.last_m,
+                h.max_m,
+                h.rate_1_s,
+                if h.body == "stator" && h.harmonic == self.operating_harmonic {
+                    "  (operating)"
+                } else {
+                    ""
+                }
+            );
+        }
+        s
+    }
+}
+
+/// Writes the report's series as MCAP topics for Foxglove's Plot panel:
+/// `/analysis/harmonics` and `/analysis/envelope` per excitation period (at
+/// the period's end time), `/analysis/spectrum` one message per spectrum
+/// (frequency and level arrays; plot them against the array index or the
+/// frequency path), and the report itself as the `report.json` attachment.
+pub fn write_mcap(report: &Report, out: &Path) -> Result<(), String> {
+    use crate::record::{Recorder, RecorderOptions, RunStatus};
+    use serde_json::json;
+    let e = |e: RecordError| e.to_string();
+    if let Some(dir) = out.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir)
+                .map_err(|err| format!("cannot create {}: {err}", dir.display()))?;
+        }
+    }
+    let mut rec = Recorder::create(out, RecorderOptions::default()).map_err(e)?;
+    let arr = json!({"type": "array", "items": {"type": "number"}});
+    let num = json!({"type": "number"});
+    let harm = rec
+        .add_channel(
+            "/analysis/harmonics",
+            "usm.HarmonicAmplitudes",
+            &json!({"title": "usm.HarmonicAmplitudes", "type": "object",
+                "properties": {"stator_m": arr, "rotor_m": arr}}),
+        )
+        .map_err(e)?;
+    let env = rec
+        .add_channel(
+            "/analysis/envelope",
+            "usm.Envelope",
+            &json!({"title": "usm.Envelope", "type": "object",
+                "properties": {"operating_envelope_m": num}}),
+        )
+        .map_err(e)?;
+    let spec = rec
+        .add_channel(
+            "/analysis/spectrum",
+            "usm.Spectrum",
+            &json!({"title": "usm.Spectrum", "type": "object",
+                "properties": {"source": {"type": "string"}, "frequency_hz": arr, "level_db": arr}}),
+        )
+        .map_err(e)?;
+    rec.add_attachment(
+        "report.json",
+        "application/json",
+        serde_json::to_string_pretty(report)
+            .expect("serialises")
+            .as_bytes(),
+    )
+    .map_err(e)?;
+    let ns = |t: f64| (t.max(0.0) * 1e9).round() as u64;
+    for (k, t) in report.period_end_s.iter().enumerate() {
+        let pick = |body: &str| -> Vec<f64> {
+            report
+                .harmonics
+                .iter()
+                .filter(|h| h.body == body)
+                .map(|h| h.per_period_m.get(k).copied().unwrap_or(f64::NAN))
+                .collect()
+        };
+        rec.write_json(
+            harm,
+            ns(*t),
+            &json!({"stator_m": pick("stator"), "rotor_m": pick("rotor")}),
+        )
+        .map_err(e)?;
+        rec.write_json(
+            env,
+            ns(*t),
+            &json!({"operating_envelope_m": report.envelope_m.get(k).copied().unwrap_or(f64::NAN)}),
+        )
+        .map_err(e)?;
+    }
+    for (name, f, l) in &report.spectra {
+        // JSON has no -inf: levels are floored at -400 dB.
+        let l: Vec<f64> = l.iter().map(|v| v.max(-400.0)).collect();
+        rec.write_json(
+            spec,
+            ns(report.to_s),
+            &json!({"source": name, "frequency_hz": f, "level_db": l}),
+        )
+        .map_err(e)?;
+    }
+    rec.finish(RunStatus::Completed).map_err(e)?;
+    Ok(())
+}

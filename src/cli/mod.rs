@@ -49,6 +49,14 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Warm start: begin from the complete state stored in this earlier
+        /// run's /checkpoint (its end, or --at); the run then covers another
+        /// duration_s of motor time. The model must be the same.
+        #[arg(long)]
+        from: Option<PathBuf>,
+        /// Motor time of the checkpoint to start from (the last at or before it).
+        #[arg(long, requires = "from")]
+        at: Option<f64>,
     },
     /// Rerun the exact scenario recorded in an MCAP file.
     Replay {
@@ -180,6 +188,13 @@ enum CliError {
     Runtime(String),
 }
 
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}
+
 fn input<E: std::fmt::Display>(e: E) -> CliError {
     CliError::Input(e.to_string())
 }
@@ -211,6 +226,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
             layer_points,
             json,
             quiet,
+            from,
+            at,
         } => {
             // Without a file: the built-in USR60 start-up, not the bare preset
             // (the preset's stuck layer does not start at 41 kHz: README).
@@ -238,7 +255,26 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 options.layer_points = p;
             }
             options.show_progress = !quiet;
+            if let Some(file) = &from {
+                if let Some(t) = at {
+                    if !(t.is_finite() && t >= 0.0) {
+                        return Err(CliError::Input(format!(
+                            "--at = {t}: must be a finite time >= 0 (s)"
+                        )));
+                    }
+                }
+                let c = crate::sim::run::read_checkpoint(file, at).map_err(CliError::Input)?;
+                c.compatible(&model, options.layer_points)
+                    .map_err(CliError::Input)?;
+                options.warm_start = Some(c);
+            }
             let path = output.unwrap_or_else(|| PathBuf::from(&model.scenario.output.path));
+            if from.as_deref().is_some_and(|f| same_file(f, &path)) {
+                return Err(CliError::Input(format!(
+                    "-o {}: the warm start reads that file; write to another",
+                    path.display()
+                )));
+            }
             let _ = ctrlc::set_handler(|| {
                 crate::sim::run::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst)
             });
@@ -398,6 +434,16 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 if let Some(n) = meta.get("samples_per_period").and_then(|v| v.parse().ok()) {
                     options.samples_per_period = n;
                 }
+            }
+            // A warm-started run replays from the same checkpoint.
+            if summary.attachment_names().contains(&"warm_start.json") {
+                let bytes =
+                    crate::record::read_attachment(&file, "warm_start.json").map_err(input)?;
+                let c: crate::sim::run::Checkpoint =
+                    serde_json::from_slice(&bytes).map_err(|e| {
+                        CliError::Input(format!("{}: warm_start.json: {e}", file.display()))
+                    })?;
+                options.warm_start = Some(c);
             }
             options.show_progress = !quiet;
             let path = output.unwrap_or_else(|| {

@@ -413,7 +413,46 @@ pub struct Integrator {
     total_stats: Stats,
 }
 
+/// Everything the integrator carries from one call to the next, so a run
+/// stopped at the end of a call and resumed from this point (in another
+/// process) takes the same steps as one that went on.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ResumePoint {
+    pub t: f64,
+    pub y: Vec<f64>,
+    pub h_next: Option<f64>,
+    pub next_sample: u64,
+    pub quiet_until: f64,
+    /// Events silenced in the quiet window after the last restart.
+    pub quiet: Vec<bool>,
+}
+
 impl Integrator {
+    /// The state at the end of the last call, for [`Integrator::resume`];
+    /// `None` if that call did not end normally.
+    pub fn resume_point(&self) -> Option<ResumePoint> {
+        self.can_continue.then(|| ResumePoint {
+            t: self.t,
+            y: self.y.clone(),
+            h_next: self.h_next,
+            next_sample: self.next_sample,
+            quiet_until: self.quiet_until,
+            quiet: self.events.quiet.clone(),
+        })
+    }
+
+    /// Makes the next [`Integrator::integrate`] from `(p.t, p.y)` a
+    /// continuation of the call that produced `p`.
+    pub fn resume(&mut self, p: &ResumePoint) {
+        self.t = p.t;
+        self.y = p.y.clone();
+        self.h_next = p.h_next;
+        self.next_sample = p.next_sample;
+        self.quiet_until = p.quiet_until;
+        self.events.quiet = p.quiet.clone();
+        self.can_continue = true;
+    }
+
     pub fn new(settings: Settings) -> Self {
         Integrator {
             settings,

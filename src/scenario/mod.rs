@@ -263,6 +263,11 @@ pub struct OutputSection {
     pub path: String,
     /// Samples per excitation period.
     pub samples_per_period: u32,
+    /// Motor time between checkpoints (`/checkpoint`: the complete state a
+    /// warm start, `usm run --from`, resumes from); a run always writes one at
+    /// its end. Checkpoint times end integration segments.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint_every_s: Option<f64>,
 }
 
 impl Default for OutputSection {
@@ -270,6 +275,7 @@ impl Default for OutputSection {
         Self {
             path: "outputs/run.mcap".to_string(),
             samples_per_period: 32,
+            checkpoint_every_s: None,
         }
     }
 }
@@ -589,6 +595,15 @@ impl Scenario {
                     &format!("schedule[{i}].quantity"),
                     format!("{:?}", e.quantity),
                     "a quantity of the load mode in [load] (load_torque_nm in torque mode, speed_rpm in speed mode)",
+                ));
+            }
+        }
+        if let Some(c) = self.output.checkpoint_every_s {
+            if !(c.is_finite() && c > 0.0) {
+                return Err(ScenarioError::field(
+                    "output.checkpoint_every_s",
+                    c,
+                    "a finite time > 0 (s)",
                 ));
             }
         }

@@ -17,6 +17,7 @@ use super::topology::{classify, ZoneSet};
 use crate::integrate::{Integrator, Method, Observer, Settings, SignatureChange, Tolerance};
 use crate::model::{FourierBasis, Model};
 use crate::record::{ChannelId, Recorder, RecorderOptions, RunStatus};
+use crate::scenario::Scenario;
 
 /// Options of one run (from the scenario and the command line).
 #[derive(Debug, Clone)]
@@ -27,6 +28,135 @@ pub struct RunOptions {
     pub rtol: f64,
     pub method: Method,
     pub show_progress: bool,
+    /// Start from this checkpoint of an earlier run instead of rest; the run
+    /// then covers `[checkpoint.t_s, checkpoint.t_s + duration_s]`.
+    pub warm_start: Option<Checkpoint>,
+}
+
+/// The complete state of a run at a segment boundary: what `/checkpoint`
+/// stores and a warm start resumes from (see [`Checkpoint::compatible`]).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    pub t_s: f64,
+    pub layer_points: usize,
+    /// Integrator state: time, state vector (modes, rotor, layer points and
+    /// their modes, energy accumulators), next step size, sampling position.
+    pub integrator: crate::integrate::ResumePoint,
+    /// The smoothed law's per-point warm start (the rhs's only memory).
+    pub point_rates_m_s: Vec<f64>,
+    /// Per-point contact state of the last sample (for `/contact.point_switches`).
+    pub point_states: Vec<u8>,
+    /// Stored energy at the original start (the balance's reference).
+    pub stored0_j: f64,
+    /// Drive phase `phi(t)` at the checkpoint (rad).
+    pub drive_phase_rad: f64,
+    /// The original run's scenario (TOML), whose model the warm start keeps.
+    pub scenario_toml: String,
+}
+
+impl Checkpoint {
+    /// Refuses a model that differs from the checkpoint's: every resolved
+    /// parameter (`[motor]`, `[overrides]`, calibration), the sections
+    /// `model`, `preload` and `friction`, and the layer points must be equal.
+    /// The error names the first differing field with both values.
+    pub fn compatible(&self, model: &Model, layer_points: usize) -> Result<(), String> {
+        let old = Scenario::from_toml_str(&self.scenario_toml, "checkpoint scenario")
+            .map_err(|e| e.to_string())?;
+        let keep = "a warm start keeps the model (change only excitation, load, schedule, simulation and output)";
+        if layer_points != self.layer_points {
+            return Err(format!(
+                "layer points = {layer_points}: the checkpoint's run has {}; {keep}",
+                self.layer_points
+            ));
+        }
+        let old_model = Model::build(&old).map_err(|e| e.to_string())?;
+        for (a, b) in old_model
+            .parameters
+            .entries
+            .iter()
+            .zip(&model.parameters.entries)
+        {
+            if a.name != b.name || a.value.to_bits() != b.value.to_bits() {
+                return Err(format!(
+                    "{} = {:e} {}: the checkpoint's run has {:e}; {keep}",
+                    b.name, b.value, b.unit, a.value
+                ));
+            }
+        }
+        let a = serde_json::to_value(&old).map_err(|e| e.to_string())?;
+        let b = serde_json::to_value(&model.scenario).map_err(|e| e.to_string())?;
+        for section in ["model", "preload", "friction"] {
+            if let Some(path) = first_difference(&a[section], &b[section], section) {
+                return Err(format!(
+                    "{path} = {}: the checkpoint's run has {}; {keep}",
+                    value_at(&b, &path),
+                    value_at(&a, &path)
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, path: &str) -> Option<String> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                first_difference(
+                    x.get(k).unwrap_or(&Value::Null),
+                    y.get(k).unwrap_or(&Value::Null),
+                    &format!("{path}.{k}"),
+                )
+            })
+        }
+        _ if a == b => None,
+        _ => Some(path.to_string()),
+    }
+}
+
+fn value_at(v: &serde_json::Value, path: &str) -> String {
+    let mut cur = v;
+    for k in path.split('.') {
+        cur = &cur[k];
+    }
+    match cur {
+        serde_json::Value::Null => "(not set)".to_string(),
+        serde_json::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Reads the checkpoint of `file` at motor time `at_s` (the last one at or
+/// before it), or its last checkpoint.
+pub fn read_checkpoint(file: &Path, at_s: Option<f64>) -> Result<Checkpoint, String> {
+    let all: Vec<(u64, Checkpoint)> = crate::record::read_messages_as(file, "/checkpoint")
+        .map_err(|e| {
+            format!("{e} (a warm start needs a file written by usm run with checkpoints)")
+        })?;
+    let pick = match at_s {
+        None => all.last(),
+        Some(t) => all
+            .iter()
+            .rev()
+            .find(|(_, c)| c.t_s <= t * (1.0 + 1e-12) + 1e-15),
+    };
+    pick.map(|(_, c)| c.clone()).ok_or_else(|| {
+        let times: Vec<String> = all.iter().map(|(_, c)| format!("{:e}", c.t_s)).collect();
+        format!(
+            "{}: no checkpoint at or before t = {} s (checkpoints at: {})",
+            file.display(),
+            at_s.map_or("the end".to_string(), |t| format!("{t:e}")),
+            if times.is_empty() {
+                "none".to_string()
+            } else {
+                times.join(", ")
+            }
+        )
+    })
 }
 
 impl RunOptions {
@@ -42,6 +172,7 @@ impl RunOptions {
                 crate::scenario::IntegrationMethod::Dopri5 => Method::Dopri5,
             },
             show_progress: true,
+            warm_start: None,
         }
     }
 }
@@ -197,6 +328,7 @@ struct Channels {
     contact: ChannelId,
     energy: ChannelId,
     events: ChannelId,
+    checkpoint: ChannelId,
 }
 
 fn object_schema(title: &str, props: &[(&str, &str)]) -> serde_json::Value {
@@ -346,6 +478,27 @@ fn add_channels(rec: &mut Recorder) -> Result<Channels, String> {
                 ),
             )
             .map_err(e)?,
+        checkpoint: rec
+            .add_channel(
+                "/checkpoint",
+                "usm.Checkpoint",
+                &json!({
+                    "title": "usm.Checkpoint",
+                    "type": "object",
+                    "description": "complete state for a warm start (usm run --from)",
+                    "properties": {
+                        "t_s": {"type": "number"},
+                        "layer_points": {"type": "integer"},
+                        "integrator": {"type": "object"},
+                        "point_rates_m_s": {"type": "array", "items": {"type": "number"}},
+                        "point_states": {"type": "array", "items": {"type": "integer"}},
+                        "stored0_j": {"type": "number"},
+                        "drive_phase_rad": {"type": "number"},
+                        "scenario_toml": {"type": "string"}
+                    }
+                }),
+            )
+            .map_err(e)?,
     })
 }
 
@@ -413,6 +566,13 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         model.scenario.name.clone().unwrap_or_default(),
     );
     meta.insert("layer_points".to_string(), options.layer_points.to_string());
+    if let Some(c) = &options.warm_start {
+        meta.insert("warm_start_s".to_string(), format!("{:e}", c.t_s));
+    }
+    let warm_start_json = options
+        .warm_start
+        .as_ref()
+        .map(|c| serde_json::to_string(c).expect("serialises"));
     meta.insert(
         "duration_s".to_string(),
         format!("{:e}", options.duration_s),
@@ -428,6 +588,10 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         model.scenario.to_toml_string().as_bytes(),
     )
     .map_err(|e| e.to_string())?;
+    if let Some(j) = &warm_start_json {
+        rec.add_attachment("warm_start.json", "application/json", j.as_bytes())
+            .map_err(|e| e.to_string())?;
+    }
     rec.add_attachment(
         "parameters.json",
         "application/json",
@@ -454,6 +618,8 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
 
     let mut y = system.initial_state();
     let mut t = 0.0;
+    let t_start = options.warm_start.as_ref().map_or(0.0, |c| c.t_s);
+    let end_s = t_start + options.duration_s;
     // Short segments: SIGINT and progress are checked between them.
     let segment = (5.0 * period).min(options.duration_s);
     let mut buffer = SampleBuffer {
@@ -469,18 +635,80 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     let mut samples = 0u64;
     let mut last_balance = 0.0;
     let dim = layout.dim();
-    let stored0 = system.stored_energy(0.0, &y);
+    let mut stored0 = system.stored_energy(0.0, &y);
     let mut prev_states = Vec::new();
     let mut last_speed = 0.0;
+    let tail_from = t_start + 0.8 * options.duration_s;
+    if let Some(c) = &options.warm_start {
+        if c.integrator.y.len() != dim {
+            return Err(format!(
+                "the checkpoint holds {} state variables, this model has {dim}",
+                c.integrator.y.len()
+            ));
+        }
+        t = c.t_s;
+        y.copy_from_slice(&c.integrator.y);
+        stored0 = c.stored0_j;
+        // The drive goes on with the phase it had: a changed frequency or
+        // schedule would otherwise jump the phase at the restart.
+        let phase_here = system.excitation.at(t).phase_rad;
+        if phase_here != c.drive_phase_rad {
+            system.excitation.start_phase_rad += c.drive_phase_rad - phase_here;
+        }
+        // The restart state as the file's first sample; then the memory of
+        // the uninterrupted run.
+        write_sample(
+            &mut rec,
+            &ch,
+            &mut system,
+            t,
+            &y,
+            &mut scratch,
+            &mut tail,
+            tail_from,
+            stored0,
+            &mut prev_states,
+        )?;
+        samples += 1;
+        integrator.resume(&c.integrator);
+        system.set_warm_start_rates(&c.point_rates_m_s);
+        prev_states = c.point_states.clone();
+    }
     let breakpoints = system.schedule_breakpoints();
-    while t < options.duration_s {
+    let checkpoint_every = model.scenario.output.checkpoint_every_s;
+    let scenario_toml = options.warm_start.as_ref().map_or_else(
+        || model.scenario.to_toml_string(),
+        |c| c.scenario_toml.clone(),
+    );
+    while t < end_s {
         if INTERRUPTED.load(Ordering::SeqCst) {
             status = RunStatus::Interrupted {
                 reason: format!("interrupted (SIGINT) at t = {t:.6e} s"),
             };
+            // The last segment ended normally: its end is a valid restart point.
+            write_checkpoint(
+                &mut rec,
+                ch.checkpoint,
+                &integrator,
+                &system,
+                t,
+                options.layer_points,
+                &prev_states,
+                stored0,
+                &scenario_toml,
+            )?;
             break;
         }
-        let mut t_end = (t + segment).min(options.duration_s);
+        let mut t_end = (t + segment).min(end_s);
+        // Checkpoints at multiples of output.checkpoint_every_s end a segment.
+        let mut checkpoint_due = false;
+        if let Some(every) = checkpoint_every {
+            let next = ((t / every).floor() + 1.0) * every;
+            if next <= t_end {
+                t_end = next;
+                checkpoint_due = true;
+            }
+        }
         // A schedule step or kink ends the segment just before it (every stage
         // sees the values before it) and the next one starts at it.
         let mut t_next = t_end;
@@ -516,7 +744,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
                 ys,
                 &mut scratch,
                 &mut tail,
-                options.duration_s,
+                tail_from,
                 stored0,
                 &mut prev_states,
             )?;
@@ -536,6 +764,19 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             Ok(_) => {
                 t = t_next;
                 y.copy_from_slice(integrator.state());
+                if checkpoint_due || t >= end_s {
+                    write_checkpoint(
+                        &mut rec,
+                        ch.checkpoint,
+                        &integrator,
+                        &system,
+                        t,
+                        options.layer_points,
+                        &prev_states,
+                        stored0,
+                        &scenario_toml,
+                    )?;
+                }
             }
             Err(e) => {
                 status = RunStatus::Failed {
@@ -545,7 +786,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             }
         }
         if let Some(pb) = &progress {
-            pb.set_position((t * 1e6).round() as u64);
+            pb.set_position(((t - t_start) * 1e6).round() as u64);
             pb.set_message(format!("{events} topology events, {last_speed:.1} rpm"));
         }
         let _ = rec.flush();
@@ -589,6 +830,37 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     })
 }
 
+/// Writes `/checkpoint` at `t`, the end of a segment.
+#[allow(clippy::too_many_arguments)]
+fn write_checkpoint(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    integrator: &Integrator,
+    system: &MotorSystem,
+    t: f64,
+    layer_points: usize,
+    point_states: &[u8],
+    stored0: f64,
+    scenario_toml: &str,
+) -> Result<(), String> {
+    let Some(resume) = integrator.resume_point() else {
+        return Ok(());
+    };
+    let c = Checkpoint {
+        t_s: t,
+        layer_points,
+        integrator: resume,
+        point_rates_m_s: system.warm_start_rates().to_vec(),
+        point_states: point_states.to_vec(),
+        stored0_j: stored0,
+        drive_phase_rad: system.excitation.at(t).phase_rad,
+        scenario_toml: scenario_toml.to_string(),
+    };
+    let value = serde_json::to_value(&c).map_err(|e| e.to_string())?;
+    rec.write_json(channel, (t * 1e9).round() as u64, &value)
+        .map_err(|e| e.to_string())
+}
+
 /// Writes one sample on every topic; returns the relative energy-balance
 /// residual and the rotor speed in rpm.
 #[allow(clippy::too_many_arguments)]
@@ -600,7 +872,7 @@ fn write_sample(
     y: &[f64],
     scratch: &mut [f64],
     tail: &mut Vec<(f64, f64, f64, f64, f64)>,
-    duration_s: f64,
+    tail_from_s: f64,
     stored0: f64,
     prev_states: &mut Vec<u8>,
 ) -> Result<(f64, f64), String> {
@@ -721,7 +993,7 @@ fn write_sample(
     energy.insert("balance_residual_j".into(), json!(residual / frac));
     rec.write_json(ch.energy, time_ns, &serde_json::Value::Object(energy))
         .map_err(e)?;
-    if t >= 0.8 * duration_s {
+    if t >= tail_from_s {
         tail.push((t, speed_rpm, torque_nm, p[0] / frac, p_out));
     }
     let scale = energy_supplied_scale(acc);

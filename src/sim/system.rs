@@ -297,6 +297,19 @@ impl<'m> MotorSystem<'m> {
         vec![0.0; self.layout.dim()]
     }
 
+    /// Per-point shear rates of the last evaluation: the smoothed law's
+    /// warm start, the only memory of the right-hand side besides the state
+    /// (a checkpoint stores it so a resumed run is bit-identical).
+    pub fn warm_start_rates(&self) -> &[f64] {
+        &self.ws.point_rate_m_s
+    }
+
+    pub fn set_warm_start_rates(&mut self, rates: &[f64]) {
+        if rates.len() == self.ws.point_rate_m_s.len() {
+            self.ws.point_rate_m_s.copy_from_slice(rates);
+        }
+    }
+
     /// Whether the layer points switch by located events (switched Coulomb).
     pub fn has_point_modes(&self) -> bool {
         self.layout.modes > 0

@@ -175,7 +175,7 @@ impl Model {
             strip_width_m: p.strip_width_m,
         };
         let profiles = piezo::electrode_profiles(m.electrode_shape, n_waves, &stator_basis);
-        let piezo = piezo::build_coupling(&piezo_layer, profiles, &stator_basis);
+        let mut piezo = piezo::build_coupling(&piezo_layer, profiles, &stator_basis);
 
         // Calibration: E_s such that the free stator's operating mode (electrodes
         // short-circuited, i.e. with the correction) is at the target.
@@ -580,6 +580,14 @@ impl Model {
             resolved.push(name, value, unit, origin, note);
         }
 
+        apply_imperfection(
+            &scenario.imperfection,
+            n_waves,
+            &mut stator_matrices,
+            &mut piezo,
+            &mut resolved,
+        )?;
+
         Ok(Self {
             scenario: scenario.clone(),
             parameters: resolved,
@@ -614,4 +622,80 @@ impl Model {
         .expect("operating pair exists");
         (0.5 * (pair[0].0 + pair[1].0)).sqrt() / (2.0 * PI)
     }
+}
+
+/// Applies `[imperfection]`: scales the diagonal stiffness of the operating
+/// pair so the free, short-circuited cos and sin modes sit at `f +- split/2`
+/// (exact for the diagonal matrices of the uniform ring; for coupled
+/// matrices it moves the diagonal entries the same way), and shifts electrode
+/// B's modal forcing, harmonic `j` rotated by `j / n` times the phase error
+/// (its pattern moved by `error / (n k)`). The clamped capacitance and the
+/// electrode's stiffness correction do not change with the shift of a full
+/// sinusoidal electrode.
+fn apply_imperfection(
+    imp: &crate::scenario::ImperfectionSection,
+    n_waves: usize,
+    stator: &mut matrices::StructuralMatrices,
+    piezo: &mut piezo::PiezoCoupling,
+    resolved: &mut ResolvedParameters,
+) -> Result<(), ScenarioError> {
+    if imp.is_ideal() {
+        return Ok(());
+    }
+    let (ic, is) = (
+        FourierBasis::cos_index(n_waves),
+        FourierBasis::sin_index(n_waves),
+    );
+    let split = imp.frequency_split_hz;
+    if split != 0.0 {
+        let f = |i: usize| (stator.stiffness[(i, i)] / stator.mass[(i, i)]).sqrt() / (2.0 * PI);
+        let (fc, fs) = (f(ic), f(is));
+        if 0.5 * split.abs() >= fc.min(fs) {
+            return Err(ScenarioError::field(
+                "imperfection.frequency_split_hz",
+                split,
+                &format!(
+                    "below twice the operating mode's frequency ({:.1} Hz)",
+                    fc.min(fs)
+                ),
+            ));
+        }
+        for (i, now, target) in [(ic, fc, fc + 0.5 * split), (is, fs, fs - 0.5 * split)] {
+            stator.stiffness[(i, i)] *= (target / now).powi(2);
+        }
+        resolved.push(
+            "imperfection.frequency_split_hz",
+            split,
+            "Hz",
+            Origin::Scenario,
+            format!(
+                "free operating pair at {:.2} and {:.2} Hz",
+                fc + 0.5 * split,
+                fs - 0.5 * split
+            ),
+        );
+    }
+    let err = imp.electrode_phase_error_deg;
+    if err != 0.0 {
+        let fb = &mut piezo.forcing_b;
+        let harmonics = (fb.len() - 1) / 2;
+        for j in 1..=harmonics {
+            // A pattern moved by d along x: coefficients rotate by j k d = j err / n.
+            let (sn, cs) = (j as f64 * err.to_radians() / n_waves as f64).sin_cos();
+            let (a, b) = (
+                fb[FourierBasis::cos_index(j)],
+                fb[FourierBasis::sin_index(j)],
+            );
+            fb[FourierBasis::cos_index(j)] = a * cs - b * sn;
+            fb[FourierBasis::sin_index(j)] = b * cs + a * sn;
+        }
+        resolved.push(
+            "imperfection.electrode_phase_error_deg",
+            err,
+            "deg",
+            Origin::Scenario,
+            "electrode B shifted by error / (n k)",
+        );
+    }
+    Ok(())
 }

@@ -280,6 +280,62 @@ impl Default for OutputSection {
     }
 }
 
+/// `[initial]`: the state the run starts from, as a deviation from the static
+/// preloaded equilibrium (default: rest). A seeded random perturbation puts
+/// `perturbation_m` on every stator and rotor harmonic but the operating one,
+/// each with a random spatial phase; explicit entries add to it. So an
+/// instability grows from a stated level, not from round-off.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialSection {
+    /// Seed of the random perturbation (ChaCha8, stable across platforms).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Amplitude of each perturbed harmonic (m); needs `seed`.
+    pub perturbation_m: f64,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub stator: Vec<InitialMode>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub rotor: Vec<InitialMode>,
+}
+
+impl InitialSection {
+    pub fn is_rest(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// `[[initial.stator]]`, `[[initial.rotor]]`: modal displacement and
+/// velocity of one harmonic, `w = cos_m cos(j k x) + sin_m sin(j k x)`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialMode {
+    pub harmonic: u32,
+    pub cos_m: f64,
+    pub sin_m: f64,
+    pub cos_velocity_m_s: f64,
+    pub sin_velocity_m_s: f64,
+}
+
+/// `[imperfection]`: departures of the real motor from the ideal ring
+/// (seed Sections 1.1 and 4.4).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImperfectionSection {
+    /// Split of the operating pair (Hz): the free stator's cos mode at
+    /// `f + split/2`, its sin mode at `f - split/2` (electrodes short-circuited).
+    pub frequency_split_hz: f64,
+    /// Spatial phase error of electrode B in degrees of the operating wave:
+    /// its pattern is shifted by `error / (n k)` along the ring.
+    pub electrode_phase_error_deg: f64,
+}
+
+impl ImperfectionSection {
+    pub fn is_ideal(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 /// A quantity a schedule can change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -338,6 +394,10 @@ pub struct Scenario {
     pub simulation: SimulationSection,
     #[serde(default)]
     pub output: OutputSection,
+    #[serde(default, skip_serializing_if = "InitialSection::is_rest")]
+    pub initial: InitialSection,
+    #[serde(default, skip_serializing_if = "ImperfectionSection::is_ideal")]
+    pub imperfection: ImperfectionSection,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub schedule: Vec<ScheduleEntry>,
 }
@@ -596,6 +656,57 @@ impl Scenario {
                     format!("{:?}", e.quantity),
                     "a quantity of the load mode in [load] (load_torque_nm in torque mode, speed_rpm in speed mode)",
                 ));
+            }
+        }
+        let init = &self.initial;
+        if !(init.perturbation_m.is_finite() && init.perturbation_m >= 0.0) {
+            return Err(ScenarioError::field(
+                "initial.perturbation_m",
+                init.perturbation_m,
+                "a finite amplitude >= 0 (m)",
+            ));
+        }
+        if init.perturbation_m > 0.0 && init.seed.is_none() {
+            return Err(ScenarioError::new(
+                "initial.perturbation_m needs initial.seed (an integer >= 0) for its random phases",
+            ));
+        }
+        let n = self.model.harmonics;
+        let nr = self.model.rotor_harmonics.unwrap_or(n);
+        for (body, modes, max) in [("stator", &init.stator, n), ("rotor", &init.rotor, nr)] {
+            for (i, m) in modes.iter().enumerate() {
+                let f = |k: &str| format!("initial.{body}[{i}].{k}");
+                if m.harmonic < 1 || m.harmonic > max {
+                    return Err(ScenarioError::field(
+                        &f("harmonic"),
+                        m.harmonic,
+                        &format!("an integer in 1..={max} (the {body}'s harmonics)"),
+                    ));
+                }
+                for (k, v) in [
+                    ("cos_m", m.cos_m),
+                    ("sin_m", m.sin_m),
+                    ("cos_velocity_m_s", m.cos_velocity_m_s),
+                    ("sin_velocity_m_s", m.sin_velocity_m_s),
+                ] {
+                    if !v.is_finite() {
+                        return Err(ScenarioError::field(&f(k), v, "a finite number"));
+                    }
+                }
+            }
+        }
+        for (k, v) in [
+            (
+                "imperfection.frequency_split_hz",
+                self.imperfection.frequency_split_hz,
+            ),
+            (
+                "imperfection.electrode_phase_error_deg",
+                self.imperfection.electrode_phase_error_deg,
+            ),
+        ] {
+            if !v.is_finite() {
+                return Err(ScenarioError::field(k, v, "a finite number"));
             }
         }
         if let Some(c) = self.output.checkpoint_every_s {

@@ -293,8 +293,43 @@ impl<'m> MotorSystem<'m> {
 
     /// Initial state: the static equilibrium (all deviations zero, rotor at
     /// rest, every layer point sticking: mode 0).
+    /// The scenario's `[initial]` state (rest by default): the seeded random
+    /// perturbation on every harmonic but the operating one (stator first,
+    /// then rotor, harmonics in increasing order, one random phase each),
+    /// plus the explicit modal displacements and velocities.
     pub fn initial_state(&self) -> Vec<f64> {
-        vec![0.0; self.layout.dim()]
+        use rand_chacha::rand_core::{Rng, SeedableRng};
+        let mut y = vec![0.0; self.layout.dim()];
+        let init = &self.model.scenario.initial;
+        let l = self.layout;
+        let n_op = self.model.geometry.n_waves;
+        let (qs, qr) = (l.qs().start, l.qr().start);
+        let (vs, vr) = (l.vs().start, l.vr().start);
+        if let (Some(seed), true) = (init.seed, init.perturbation_m > 0.0) {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            for (offset, dim) in [(qs, l.ns), (qr, l.nr)] {
+                for j in 1..=(dim - 1) / 2 {
+                    let phase = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+                        * 2.0
+                        * std::f64::consts::PI;
+                    if j == n_op {
+                        continue;
+                    }
+                    y[offset + FourierBasis::cos_index(j)] = init.perturbation_m * phase.cos();
+                    y[offset + FourierBasis::sin_index(j)] = init.perturbation_m * phase.sin();
+                }
+            }
+        }
+        for (modes, q0, v0) in [(&init.stator, qs, vs), (&init.rotor, qr, vr)] {
+            for m in modes {
+                let j = m.harmonic as usize;
+                y[q0 + FourierBasis::cos_index(j)] += m.cos_m;
+                y[q0 + FourierBasis::sin_index(j)] += m.sin_m;
+                y[v0 + FourierBasis::cos_index(j)] += m.cos_velocity_m_s;
+                y[v0 + FourierBasis::sin_index(j)] += m.sin_velocity_m_s;
+            }
+        }
+        y
     }
 
     /// Per-point shear rates of the last evaluation: the smoothed law's

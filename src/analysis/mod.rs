@@ -121,6 +121,9 @@ pub struct HarmonicReport {
     /// stated fraction of the operating amplitude.
     pub grows: bool,
     pub growth_rate_1_s: Option<f64>,
+    /// Period end times bounding the stretch the growth rate is fitted on.
+    pub growth_from_s: Option<f64>,
+    pub growth_to_s: Option<f64>,
     pub frequency_hz: Option<f64>,
     pub exceeds_at_s: Option<f64>,
     /// Amplitude per excitation period (period end times in
@@ -190,6 +193,8 @@ pub struct Report {
     pub periods: usize,
     pub notes: Vec<String>,
     pub operating_harmonic: usize,
+    /// The fraction of the operating amplitude that `exceeds_at_s` refers to.
+    pub exceed_fraction: f64,
     pub mean_speed_rpm: f64,
     pub speed_std_rpm: f64,
     pub mean_torque_nm: f64,
@@ -309,7 +314,8 @@ fn sampling_interval(t: &[f64], topic: &str) -> Result<f64, String> {
 }
 
 /// Per-period groups of sample indices: period `k` covers
-/// `[t0 + k T, t0 + (k + 1) T)`; only whole periods.
+/// `[t0 + k T, t0 + (k + 1) T)`, `t0` the window's first sample; only whole
+/// periods. Per-period series are labelled with the period's end `t0 + (k + 1) T`.
 fn periods(t: &[f64], period_s: f64) -> Vec<std::ops::Range<usize>> {
     let mut out = Vec::new();
     if t.is_empty() || period_s <= 0.0 {
@@ -456,9 +462,18 @@ fn log_rate(ends: &[f64], amp: &[f64]) -> f64 {
 }
 
 /// Growth within the window: from the lowest amplitude before the largest to
-/// the largest, if that is more than a decade over at least five periods; the
-/// rate is fitted on the middle 80 % of that rise (in logarithm).
-fn growth_segment(ends: &[f64], amp: &[f64]) -> Option<(f64, std::ops::Range<usize>)> {
+/// the largest, if that is more than a decade over at least five periods.
+/// The rate is fitted on the stretch of that rise that rises most while the
+/// logarithm of the amplitude stays a straight line (largest deviation from
+/// the least-squares line below 0.15, i.e. the growth is exponential there):
+/// it excludes a forced jump at the start and the saturation at the end, and
+/// must grow by at least a factor e itself.
+/// Returns the rate, the rise segment (for the frequency) and the fitted stretch.
+#[allow(clippy::type_complexity)]
+fn growth_segment(
+    ends: &[f64],
+    amp: &[f64],
+) -> Option<(f64, std::ops::Range<usize>, (usize, usize))> {
     let n = amp.len();
     if n < 5 {
         return None;
@@ -472,17 +487,34 @@ fn growth_segment(ends: &[f64], amp: &[f64]) -> Option<(f64, std::ops::Range<usi
     {
         return None;
     }
-    let (l0, l1) = (amp[k_min].ln(), amp[k_max].ln());
-    let (lo, hi) = (l0 + 0.1 * (l1 - l0), l1 - 0.1 * (l1 - l0));
+    // Long windows are thinned to about 300 periods (the search is cubic).
+    let stride = ((k_max - k_min + 1) / 300).max(1);
     let idx: Vec<usize> = (k_min..=k_max)
-        .filter(|&k| amp[k] > 0.0 && amp[k].ln() >= lo && amp[k].ln() <= hi)
+        .step_by(stride)
+        .filter(|&k| amp[k] > 0.0)
         .collect();
-    if idx.len() < 3 {
-        return None;
-    }
     let x: Vec<f64> = idx.iter().map(|&k| ends[k]).collect();
     let y: Vec<f64> = idx.iter().map(|&k| amp[k].ln()).collect();
-    Some((fit_line(&x, &y).1, k_min..k_max + 1))
+    // (start, end, rate, rise of the fitted line)
+    let mut best: Option<(usize, usize, f64, f64)> = None;
+    for i in 0..x.len() {
+        for j in (i + 5)..=x.len() {
+            let (a, b) = fit_line(&x[i..j], &y[i..j]);
+            let rise = b * (x[j - 1] - x[i]);
+            if b <= 0.0 || best.is_some_and(|(.., r)| rise <= r) {
+                continue;
+            }
+            if (i..j).all(|k| (y[k] - (a + b * x[k])).abs() < 0.15) {
+                best = Some((i, j, b, rise));
+            }
+        }
+    }
+    let (i, j, rate, _) = best?;
+    // The stretch must itself grow by at least a factor e.
+    if y[j - 1] - y[i] < 1.0 {
+        return None;
+    }
+    Some((rate, k_min..k_max + 1, (idx[i], idx[j - 1])))
 }
 
 /// Analyses `path` over the window of `o`.
@@ -535,7 +567,8 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     let groups = periods(&c.stator_t, period);
     let ends: Vec<f64> = groups
         .iter()
-        .map(|g| c.stator_t[g.start] + period)
+        .enumerate()
+        .map(|(k, _)| c.stator_t[0] + (k + 1) as f64 * period)
         .collect();
 
     // Modal content.
@@ -551,7 +584,9 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
             continue;
         }
         let groups_b = periods(t, period);
-        let ends_b: Vec<f64> = groups_b.iter().map(|g| t[g.start] + period).collect();
+        let ends_b: Vec<f64> = (0..groups_b.len())
+            .map(|k| t[0] + (k + 1) as f64 * period)
+            .collect();
         let nh = (rows[0].len().saturating_sub(1)) / 2;
         for j in 1..=nh {
             let amp = harmonic_per_period(rows, &groups_b, j);
@@ -564,7 +599,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
                 .zip(&amp)
                 .find(|(_, a)| op_level > 0.0 && **a > o.exceed_fraction * op_level)
                 .map(|(t, _)| *t);
-            let frequency_hz = growth.as_ref().and_then(|(_, seg)| {
+            let frequency_hz = growth.as_ref().and_then(|(_, seg, _)| {
                 let lo = groups_b[seg.start].start;
                 let hi = groups_b[seg.end - 1].end;
                 let x: Vec<f64> = rows[lo..hi]
@@ -585,6 +620,8 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
                 rate_1_s: log_rate(&ends_b, &amp),
                 grows: growth.is_some() && !(body == "stator" && j == n_op),
                 growth_rate_1_s: growth.as_ref().map(|g| g.0),
+                growth_from_s: growth.as_ref().map(|g| ends_b[g.2 .0]),
+                growth_to_s: growth.as_ref().map(|g| ends_b[g.2 .1]),
                 frequency_hz,
                 exceeds_at_s: if body == "stator" && j == n_op {
                     None
@@ -738,7 +775,8 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     let rotor_groups = periods(&c.rotor_t, period);
     let rotor_ends: Vec<f64> = rotor_groups
         .iter()
-        .map(|g| c.rotor_t[g.start] + period)
+        .enumerate()
+        .map(|(k, _)| c.rotor_t[0] + (k + 1) as f64 * period)
         .collect();
     let per = |x: &[f64], g: &[std::ops::Range<usize>]| -> Vec<f64> {
         g.iter().map(|r| mean_std(&x[r.clone()]).0).collect()
@@ -825,6 +863,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
         periods: groups.len(),
         notes,
         operating_harmonic: n_op,
+        exceed_fraction: o.exceed_fraction,
         mean_speed_rpm,
         speed_std_rpm,
         mean_torque_nm,
@@ -912,10 +951,20 @@ impl Report {
                 .unwrap_or_default()
         );
         let growing: Vec<&HarmonicReport> = self.harmonics.iter().filter(|h| h.grows).collect();
-        if growing.is_empty() {
+        let (large, small): (Vec<&HarmonicReport>, Vec<&HarmonicReport>) =
+            growing.into_iter().partition(|h| h.exceeds_at_s.is_some());
+        if large.is_empty() && small.is_empty() {
             let _ = writeln!(s, "  growing harmonics  none");
         } else {
-            for h in growing {
+            if !small.is_empty() {
+                let _ = writeln!(
+                    s,
+                    "  growing harmonics  {} grow by more than a decade but stay below {:.0} % of the operating amplitude (table below)",
+                    small.len(),
+                    100.0 * self.exceed_fraction
+                );
+            }
+            for h in large {
                 let _ = writeln!(
                     s,
                     "  growing harmonic   {} {}: {:.0} 1/s{}{}, {:.3e} -> {:.3e} m",

@@ -1,5 +1,6 @@
 //! No heap allocation per evaluation once the buffers have their working
-//! size (counting global allocator).
+//! size (counting global allocator; only the test's own thread counts, so
+//! the test harness's threads cannot make it fail).
 mod contact_common;
 use contact_common::*;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -10,16 +11,26 @@ use usm::friction::FrictionLaw;
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    static COUNTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if COUNTED.with(|c| c.get()) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(p, l, n) }
     }
 }
@@ -29,6 +40,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn warm_evaluations_do_not_allocate() {
+    COUNTED.with(|c| c.set(true));
     let b = basis(HARMONICS);
     let vw = wave_speed();
     let laws = [

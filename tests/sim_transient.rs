@@ -496,7 +496,8 @@ fn speed_bounds_of_a_travelling_wave_are_the_crest_speed() {
 /// uses exactly the configured panels.
 #[test]
 fn foxglove_layout_matches_the_recorded_topics() {
-    let sc = active_scenario(FrictionLawName::Smoothed);
+    let mut sc = active_scenario(FrictionLawName::Smoothed);
+    sc.output.scene_every_samples = Some(4);
     let model = Model::build(&sc).unwrap();
     let path = out("layout.mcap");
     usm::sim::run(&model, &options(&model, 1e-5), &path).unwrap();
@@ -534,9 +535,36 @@ fn foxglove_layout_matches_the_recorded_topics() {
         } else if id.starts_with("RawMessages!") {
             let topic = cfg["topicPath"].as_str().unwrap();
             assert!(topics.contains(&topic), "{id}: topic {topic}");
+        } else if id.starts_with("RosOut!") {
+            let topic = cfg["topicToRender"].as_str().unwrap();
+            assert!(topics.contains(&topic), "{id}: topic {topic}");
+        } else if id.starts_with("3D!") {
+            for topic in cfg["topics"].as_object().unwrap().keys() {
+                assert!(
+                    summary
+                        .message_counts
+                        .get(topic.as_str())
+                        .copied()
+                        .unwrap_or(0)
+                        > 0,
+                    "{id}: {topic}"
+                );
+            }
+        } else {
+            panic!("{id}: a panel this test does not check");
         }
     }
     assert!(checked >= 10, "{checked} plotted paths");
+    // Every topology event is also a foxglove.Log line, and the run's end is the last.
+    let count = |t: &str| summary.message_counts.get(t).copied().unwrap_or(0);
+    assert_eq!(count("/log"), count("/events") + 1);
+    let logs = read_messages(&path, "/log").unwrap();
+    let last = &logs.last().unwrap().1;
+    assert!(last["message"]
+        .as_str()
+        .unwrap()
+        .starts_with("run completed at t = "));
+    assert_eq!(last["timestamp"]["nsec"].as_u64().unwrap(), 10_000);
     // Every panel of the tree is configured and every configured panel is placed.
     fn leaves(v: &serde_json::Value, out: &mut Vec<String>) {
         match v {

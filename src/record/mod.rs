@@ -47,6 +47,16 @@ mod reader;
 mod writer;
 
 pub use error::RecordError;
+
+/// Foxglove's well-known JSON schemas, exactly as `@foxglove/schemas` 2.1.0
+/// (MIT) exports them (`jsonschema`); CI checks them against the package.
+pub const FOXGLOVE_SCENE_UPDATE_SCHEMA: &str = include_str!("schemas/foxglove.SceneUpdate.json");
+pub const FOXGLOVE_LOG_SCHEMA: &str = include_str!("schemas/foxglove.Log.json");
+
+/// A Foxglove `time` (`{sec, nsec}`) from nanoseconds.
+pub fn foxglove_time(ns: u64) -> serde_json::Value {
+    serde_json::json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
 pub use reader::{
     for_each_message, read_attachment, read_messages, read_messages_as, AttachmentInfo,
     ChannelInfo, McapSummary, MessageRef, SummarySource,

@@ -268,6 +268,14 @@ pub struct OutputSection {
     /// its end. Checkpoint times end integration segments.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub checkpoint_every_s: Option<f64>,
+    /// Write `/scene` (`foxglove.SceneUpdate`: the unrolled stator and rotor
+    /// surfaces, displacement magnified, the rotor face coloured by each
+    /// layer point's contact state) every this many samples; off when unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene_every_samples: Option<u32>,
+    /// Displacement magnification of `/scene`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene_magnification: Option<f64>,
 }
 
 impl Default for OutputSection {
@@ -276,6 +284,8 @@ impl Default for OutputSection {
             path: "outputs/run.mcap".to_string(),
             samples_per_period: 32,
             checkpoint_every_s: None,
+            scene_every_samples: None,
+            scene_magnification: None,
         }
     }
 }
@@ -707,6 +717,22 @@ impl Scenario {
         ] {
             if !v.is_finite() {
                 return Err(ScenarioError::field(k, v, "a finite number"));
+            }
+        }
+        if self.output.scene_every_samples == Some(0) {
+            return Err(ScenarioError::field(
+                "output.scene_every_samples",
+                0,
+                "an integer >= 1 (samples between /scene messages)",
+            ));
+        }
+        if let Some(m) = self.output.scene_magnification {
+            if !(m.is_finite() && m > 0.0) {
+                return Err(ScenarioError::field(
+                    "output.scene_magnification",
+                    m,
+                    "a finite factor > 0",
+                ));
             }
         }
         if let Some(c) = self.output.checkpoint_every_s {

@@ -274,6 +274,7 @@ impl SampleBuffer {
 fn write_topology_events(
     rec: &mut Recorder,
     channel: ChannelId,
+    log: ChannelId,
     system: &mut MotorSystem,
     buffer: &SampleBuffer,
     range: std::ops::Range<usize>,
@@ -313,10 +314,114 @@ fn write_topology_events(
                 }),
             )
             .map_err(|e| e.to_string())?;
+            let ns = (t1 * 1e9).round() as u64;
+            let text = format!(
+                "zone {} at {:.3} mm ({:.3} wavelengths): {} -> {} zones",
+                ev.kind.as_str(),
+                ev.location_m * 1e3,
+                ev.location_m / lambda,
+                z0.len(),
+                z1.len()
+            );
+            write_log(rec, log, ns, 2, &text)?;
             written += 1;
         }
     }
     Ok(written)
+}
+
+/// `/scene`: the unrolled stator surface and rotor face over the model
+/// length, displacements magnified (`output.scene_magnification`, default
+/// 1000, in the entities' metadata). The rotor face is drawn at
+/// `w_r - precompression`, so it overlaps the stator line where the layer is
+/// compressed; its vertices are coloured by the nearest layer point's state
+/// (grey free, green stick, red slip) from the evaluation just made.
+fn write_scene(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &MotorSystem,
+    ns: u64,
+    y: &[f64],
+) -> Result<(), String> {
+    let model = system.model;
+    let l = system.layout;
+    let mag = model.scenario.output.scene_magnification.unwrap_or(1000.0);
+    let length = model.geometry.model_length_m;
+    let n = 64 * model.geometry.n_waves;
+    let c = y[l.c()];
+    let delta = length / system.layer.points as f64;
+    let states = &system.ws.point_state;
+    let (mut stator, mut rotor, mut colours) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..=n {
+        let x = k as f64 * length / n as f64;
+        let ws = model.stator_basis.value(&y[l.qs()], x);
+        let wr = model.rotor_basis.value(&y[l.qr()], x) - system.layer.precompression_m;
+        stator.push(json!({"x": x, "y": 0.0, "z": mag * ws}));
+        rotor.push(json!({"x": x, "y": 0.0, "z": mag * wr}));
+        let i = (((x - c) / delta).floor() as i64).rem_euclid(states.len().max(1) as i64) as usize;
+        let (r, g, b) = match states.get(i) {
+            Some(1) => (0.1, 0.7, 0.2),
+            Some(2) => (0.9, 0.15, 0.1),
+            _ => (0.6, 0.6, 0.6),
+        };
+        colours.push(json!({"r": r, "g": g, "b": b, "a": 1.0}));
+    }
+    let pose = json!({"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                      "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}});
+    let line = |points: Vec<serde_json::Value>,
+                colour: serde_json::Value,
+                colours: Vec<serde_json::Value>| {
+        json!({"type": 0, "pose": pose, "thickness": 3.0, "scale_invariant": true,
+               "points": points, "color": colour, "colors": colours, "indices": []})
+    };
+    let entity = |id: &str, line: serde_json::Value| {
+        json!({
+            "timestamp": crate::record::foxglove_time(ns),
+            "frame_id": "ring",
+            "id": id,
+            "lifetime": {"sec": 0, "nsec": 0},
+            "frame_locked": false,
+            "metadata": [
+                {"key": "magnification", "value": format!("{mag}")},
+                {"key": "x", "value": "position along the unrolled ring (m)"},
+                {"key": "z", "value": "displacement times magnification (m)"}
+            ],
+            "arrows": [], "cubes": [], "spheres": [], "cylinders": [],
+            "lines": [line], "triangles": [], "texts": [], "models": []
+        })
+    };
+    let update = json!({
+        "deletions": [],
+        "entities": [
+            entity("stator surface", line(stator, json!({"r": 0.2, "g": 0.3, "b": 0.9, "a": 1.0}), vec![])),
+            entity("rotor face", line(rotor, json!({"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0}), colours)),
+        ]
+    });
+    rec.write_json(channel, ns, &update)
+        .map_err(|e| e.to_string())
+}
+
+/// One `foxglove.Log` message (level 2 INFO, 3 WARNING, 4 ERROR).
+fn write_log(
+    rec: &mut Recorder,
+    log: ChannelId,
+    ns: u64,
+    level: u8,
+    text: &str,
+) -> Result<(), String> {
+    rec.write_json(
+        log,
+        ns,
+        &json!({
+            "timestamp": crate::record::foxglove_time(ns),
+            "level": level,
+            "message": text,
+            "name": "usm",
+            "file": "",
+            "line": 0,
+        }),
+    )
+    .map_err(|e| e.to_string())
 }
 
 struct Channels {
@@ -329,6 +434,10 @@ struct Channels {
     energy: ChannelId,
     events: ChannelId,
     checkpoint: ChannelId,
+    /// `foxglove.Log`: the topology events and the run's end, for Foxglove's Log panel.
+    log: ChannelId,
+    /// `foxglove.SceneUpdate`, when `output.scene_every_samples` is set.
+    scene: Option<ChannelId>,
 }
 
 fn object_schema(title: &str, props: &[(&str, &str)]) -> serde_json::Value {
@@ -345,8 +454,30 @@ fn object_schema(title: &str, props: &[(&str, &str)]) -> serde_json::Value {
     json!({"title": title, "type": "object", "properties": p})
 }
 
-fn add_channels(rec: &mut Recorder) -> Result<Channels, String> {
+fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
     let e = |e: crate::record::RecordError| e.to_string();
+    let schema = |text: &str| -> serde_json::Value {
+        serde_json::from_str(text).expect("embedded Foxglove schema is JSON")
+    };
+    let log = rec
+        .add_channel(
+            "/log",
+            "foxglove.Log",
+            &schema(crate::record::FOXGLOVE_LOG_SCHEMA),
+        )
+        .map_err(e)?;
+    let scene = if scene {
+        Some(
+            rec.add_channel(
+                "/scene",
+                "foxglove.SceneUpdate",
+                &schema(crate::record::FOXGLOVE_SCENE_UPDATE_SCHEMA),
+            )
+            .map_err(e)?,
+        )
+    } else {
+        None
+    };
     let num = "number";
     let arr = "array";
     Ok(Channels {
@@ -478,6 +609,8 @@ fn add_channels(rec: &mut Recorder) -> Result<Channels, String> {
                 ),
             )
             .map_err(e)?,
+        log,
+        scene,
         checkpoint: rec
             .add_channel(
                 "/checkpoint",
@@ -555,7 +688,10 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     }
     let mut rec =
         Recorder::create(output, RecorderOptions::default()).map_err(|e| e.to_string())?;
-    let ch = add_channels(&mut rec)?;
+    let ch = add_channels(
+        &mut rec,
+        model.scenario.output.scene_every_samples.is_some(),
+    )?;
     let mut meta = BTreeMap::new();
     meta.insert(
         "usm_version".to_string(),
@@ -730,6 +866,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             events += write_topology_events(
                 &mut rec,
                 ch.events,
+                ch.log,
                 &mut system,
                 &buffer,
                 next_change..upto,
@@ -756,6 +893,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         events += write_topology_events(
             &mut rec,
             ch.events,
+            ch.log,
             &mut system,
             &buffer,
             next_change..n_changes,
@@ -799,6 +937,16 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         status.reason().map(str::to_string),
         status.as_str().to_string(),
     );
+    let level = match &status {
+        RunStatus::Completed => 2,
+        RunStatus::Interrupted { .. } => 3,
+        _ => 4,
+    };
+    let end_text = match status.reason() {
+        Some(r) => format!("run {} at t = {t:.6e} s: {r}", status.as_str()),
+        None => format!("run {} at t = {t:.6e} s", status.as_str()),
+    };
+    write_log(&mut rec, ch.log, (t * 1e9).round() as u64, level, &end_text)?;
     let finished = rec.finish(status).map_err(|e| e.to_string())?;
     let n = tail.len().max(1) as f64;
     let mean = |k: usize| {
@@ -879,6 +1027,14 @@ fn write_sample(
     let e = |e: crate::record::RecordError| e.to_string();
     let time_ns = (t * 1e9).round() as u64;
     let d = system.evaluate(t, y, scratch);
+    if let Some(scene) = ch.scene {
+        let out = &system.model.scenario.output;
+        let every = out.scene_every_samples.unwrap_or(1).max(1) as u64;
+        let grid = system.model.scenario.excitation.frequency_hz * out.samples_per_period as f64;
+        if ((t * grid).round() as u64) % every == 0 {
+            write_scene(rec, scene, system, time_ns, y)?;
+        }
+    }
     let model = system.model;
     let l = system.layout;
     let frac = model.geometry.ring_fraction;

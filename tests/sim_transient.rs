@@ -265,9 +265,20 @@ fn plots_of_a_run_are_written() {
     usm::sim::run(&model, &options(&model, 2e-5), &path).unwrap();
     let dir = out("plots");
     let files = usm::cli::plot::plot_run(&path, &dir).unwrap();
-    assert_eq!(files.len(), 5);
-    for f in files {
-        let text = std::fs::read_to_string(&f).unwrap();
+    // Five time-series figures (the run is too short for the analysis's), SVG and PNG.
+    assert_eq!(files.len(), 10);
+    for f in files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "png"))
+    {
+        let bytes = std::fs::read(f).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", f.display());
+    }
+    for f in files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "svg"))
+    {
+        let text = std::fs::read_to_string(f).unwrap();
         // One polyline per series, with as many points as samples.
         assert!(
             text.starts_with("<svg") && text.contains("<polyline"),

@@ -950,41 +950,43 @@ impl Report {
                 .map(|r| format!(", beat amplitude rate {r:.0} 1/s"))
                 .unwrap_or_default()
         );
-        let growing: Vec<&HarmonicReport> = self.harmonics.iter().filter(|h| h.grows).collect();
-        let (large, small): (Vec<&HarmonicReport>, Vec<&HarmonicReport>) =
-            growing.into_iter().partition(|h| h.exceeds_at_s.is_some());
-        if large.is_empty() && small.is_empty() {
+        let mut growing: Vec<&HarmonicReport> = self.harmonics.iter().filter(|h| h.grows).collect();
+        // The largest first: those are the ones that matter to the motor.
+        growing.sort_by(|a, b| b.last_m.total_cmp(&a.last_m));
+        if growing.is_empty() {
             let _ = writeln!(s, "  growing harmonics  none");
-        } else {
-            if !small.is_empty() {
-                let _ = writeln!(
-                    s,
-                    "  growing harmonics  {} grow by more than a decade but stay below {:.0} % of the operating amplitude (table below)",
-                    small.len(),
-                    100.0 * self.exceed_fraction
-                );
-            }
-            for h in large {
-                let _ = writeln!(
-                    s,
-                    "  growing harmonic   {} {}: {:.0} 1/s{}{}, {:.3e} -> {:.3e} m",
-                    h.body,
-                    h.harmonic,
-                    h.growth_rate_1_s.unwrap_or(f64::NAN),
-                    h.frequency_hz
-                        .map(|f| format!(" at {:.2} kHz", f * 1e-3))
-                        .unwrap_or_default(),
-                    h.exceeds_at_s
-                        .map(|t| format!(
-                            ", above {:.0} % of the operating amplitude from {:.4} ms",
-                            100.0 * 0.1,
-                            t * 1e3
-                        ))
-                        .unwrap_or_default(),
-                    h.first_m,
-                    h.last_m
-                );
-            }
+        }
+        for h in growing.iter().take(4) {
+            let _ = writeln!(
+                s,
+                "  growing harmonic   {} {}: {:.0} 1/s{}, {:.3e} -> {:.3e} m{}",
+                h.body,
+                h.harmonic,
+                h.growth_rate_1_s.unwrap_or(f64::NAN),
+                h.frequency_hz
+                    .map(|f| format!(" at {:.2} kHz", f * 1e-3))
+                    .unwrap_or_default(),
+                h.first_m,
+                h.last_m,
+                match h.exceeds_at_s {
+                    Some(t) => format!(
+                        ", above {:.0} % of the operating amplitude from {:.4} ms",
+                        100.0 * self.exceed_fraction,
+                        t * 1e3
+                    ),
+                    None => format!(
+                        ", below {:.0} % of the operating amplitude",
+                        100.0 * self.exceed_fraction
+                    ),
+                }
+            );
+        }
+        if growing.len() > 4 {
+            let _ = writeln!(
+                s,
+                "  growing harmonics  {} more (table below)",
+                growing.len() - 4
+            );
         }
         if self.squeal.is_empty() {
             let _ = writeln!(s, "  squeal             none");

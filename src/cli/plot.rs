@@ -1,4 +1,4 @@
-//! `usm plot`: SVG figures of a recorded run (plotters, SVG backend).
+//! `usm plot`: SVG and PNG figures of a recorded run (plotters).
 
 use std::path::{Path, PathBuf};
 
@@ -186,13 +186,27 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
     let mut written = Vec::new();
     for fig in &figures {
         let out = dir.join(fig.file);
-        draw(&out, fig).map_err(|e| format!("cannot draw {}: {e}", out.display()))?;
-        written.push(out);
+        draw(SVGBackend::new(&out, (900, 420)).into_drawing_area(), fig)
+            .map_err(|e| format!("cannot draw {}: {e}", out.display()))?;
+        written.push(out.clone());
+        let png = out.with_extension("png");
+        draw(
+            BitMapBackend::new(&png, (900, 420)).into_drawing_area(),
+            fig,
+        )
+        .map_err(|e| format!("cannot draw {}: {e}", png.display()))?;
+        written.push(png);
     }
     Ok(written)
 }
 
-fn draw(out: &Path, fig: &Figure) -> Result<(), Box<dyn std::error::Error>> {
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    fig: &Figure,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -221,7 +235,6 @@ fn draw(out: &Path, fig: &Figure) -> Result<(), Box<dyn std::error::Error>> {
     } else {
         1e-12_f64.max(y0.abs() * 0.05)
     };
-    let root = SVGBackend::new(out, (900, 420)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(fig.title, ("sans-serif", 20))

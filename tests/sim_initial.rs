@@ -5,7 +5,7 @@ mod sim_common;
 
 use std::process::Command;
 
-use sim_common::{active_scenario, options, out};
+use sim_common::{active_scenario, assert_balance, options, out};
 use usm::model::{FourierBasis, Model};
 use usm::record::read_messages;
 use usm::scenario::{FrictionLawName, InitialMode, Scenario};
@@ -92,18 +92,8 @@ fn perturbed_imperfect_motor_closes_the_energy_balance() {
     let model = Model::build(&sc).unwrap();
     let path = out("imperfect-balance.mcap");
     usm::sim::run(&model, &options(&model, 1e-4), &path).unwrap();
-    let energy = read_messages(&path, "/energy").unwrap();
-    assert!(energy.len() > 100);
-    for (t, e) in &energy {
-        let input = e["input_j"].as_f64().unwrap();
-        let residual = e["balance_residual_j"].as_f64().unwrap();
-        if input > 1e-12 {
-            assert!(
-                residual.abs() < 1e-6 * input,
-                "t = {t}: {residual} of {input}"
-            );
-        }
-    }
+    let (samples, input) = assert_balance(&path, 1e-6);
+    assert!(samples > 100 && input > 0.0);
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! physics runs are `#[ignore]`d and run in CI's separate long step.
 
 mod sim_common;
-use sim_common::{active_scenario, options, out};
+use sim_common::{active_scenario, assert_balance, options, out};
 
 use usm::integrate::{Integrator, Method, Settings};
 use usm::model::Model;
@@ -29,20 +29,9 @@ fn energy_balance_closes_for_each_friction_law() {
         assert_eq!(summary.status, "completed");
         // Electrical input = change of stored energy (layer included) +
         // dissipation + output work, to 1e-6 of the input energy, at every sample.
+        let (samples, input_final) = assert_balance(&path, 1e-6);
+        assert!(samples > 100);
         let energy = read_messages(&path, "/energy").unwrap();
-        assert!(energy.len() > 100);
-        let mut input_final = 0.0;
-        for (t, e) in &energy {
-            let input = e["input_j"].as_f64().unwrap();
-            let residual = e["balance_residual_j"].as_f64().unwrap();
-            if input > 1e-12 {
-                assert!(
-                    residual.abs() < 1e-6 * input,
-                    "{law:?} at t = {t}: residual {residual} of input {input}"
-                );
-            }
-            input_final = input;
-        }
         assert!(input_final > 0.0, "{law:?}: the source did work");
         // The contact slipped (the balance then includes the friction work).
         // Coulomb and smoothed dissipate; the `slip` law takes its sign from the

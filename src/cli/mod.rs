@@ -188,6 +188,18 @@ enum CliError {
     Runtime(String),
 }
 
+/// Prints `value` as pretty JSON, or the text report.
+fn emit<T: serde::Serialize>(json: bool, value: &T, text: impl FnOnce() -> String) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(value).expect("serialises")
+        );
+    } else {
+        print!("{}", text());
+    }
+}
+
 fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
     match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
         (Ok(x), Ok(y)) => x == y,
@@ -209,14 +221,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Modes { scenario, json } => {
             let model = build(scenario.as_deref())?;
             let tables = modes::mode_tables(&model).map_err(CliError::Runtime)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&tables).expect("serialises")
-                );
-            } else {
-                print!("{}", tables.to_text());
-            }
+            emit(json, &tables, || tables.to_text());
             Ok(())
         }
         Command::Run {
@@ -369,14 +374,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 ..Default::default()
             };
             let report = crate::analysis::analyze(&file, &options).map_err(CliError::Input)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("serialises")
-                );
-            } else {
-                print!("{}", report.to_text());
-            }
+            emit(json, &report, || report.to_text());
             if let Some(out) = write {
                 crate::analysis::write_mcap(&report, &out).map_err(CliError::Runtime)?;
                 if !json {

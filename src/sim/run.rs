@@ -816,23 +816,31 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         || model.scenario.to_toml_string(),
         |c| c.scenario_toml.clone(),
     );
+    let checkpoint_channel = ch.checkpoint;
+    let checkpoint = |rec: &mut Recorder,
+                      integrator: &Integrator,
+                      system: &MotorSystem,
+                      t: f64,
+                      point_states: &[u8]| {
+        write_checkpoint(
+            rec,
+            checkpoint_channel,
+            integrator,
+            system,
+            t,
+            options.layer_points,
+            point_states,
+            stored0,
+            &scenario_toml,
+        )
+    };
     while t < end_s {
         if INTERRUPTED.load(Ordering::SeqCst) {
             status = RunStatus::Interrupted {
                 reason: format!("interrupted (SIGINT) at t = {t:.6e} s"),
             };
             // The last segment ended normally: its end is a valid restart point.
-            write_checkpoint(
-                &mut rec,
-                ch.checkpoint,
-                &integrator,
-                &system,
-                t,
-                options.layer_points,
-                &prev_states,
-                stored0,
-                &scenario_toml,
-            )?;
+            checkpoint(&mut rec, &integrator, &system, t, &prev_states)?;
             break;
         }
         let mut t_end = (t + segment).min(end_s);
@@ -903,17 +911,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
                 t = t_next;
                 y.copy_from_slice(integrator.state());
                 if checkpoint_due || t >= end_s {
-                    write_checkpoint(
-                        &mut rec,
-                        ch.checkpoint,
-                        &integrator,
-                        &system,
-                        t,
-                        options.layer_points,
-                        &prev_states,
-                        stored0,
-                        &scenario_toml,
-                    )?;
+                    checkpoint(&mut rec, &integrator, &system, t, &prev_states)?;
                 }
             }
             Err(e) => {

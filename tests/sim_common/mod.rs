@@ -35,3 +35,24 @@ pub fn active_scenario(law: FrictionLawName) -> Scenario {
     sc.friction.law = law;
     sc
 }
+
+/// Asserts that the energy balance residual of `path` stays below `tolerance`
+/// of the electrical input at every sample (where the input exceeds 1e-12 J);
+/// returns the number of samples and the final input.
+pub fn assert_balance(path: &std::path::Path, tolerance: f64) -> (usize, f64) {
+    let energy = usm::record::read_messages(path, "/energy").unwrap();
+    let mut input_final = 0.0;
+    for (t, e) in &energy {
+        let input = e["input_j"].as_f64().unwrap();
+        let residual = e["balance_residual_j"].as_f64().unwrap();
+        if input > 1e-12 {
+            assert!(
+                residual.abs() < tolerance * input,
+                "{}: t = {t} ns: residual {residual} of input {input}",
+                path.display()
+            );
+        }
+        input_final = input;
+    }
+    (energy.len(), input_final)
+}

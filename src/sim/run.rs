@@ -490,6 +490,7 @@ fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
                     &[
                         ("q_m", arr),
                         ("v_m_s", arr),
+                        ("harmonic_amplitude_m", arr),
                         ("operating_cos_m", num),
                         ("operating_sin_m", num),
                         ("operating_amplitude_m", num),
@@ -501,7 +502,10 @@ fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
             .add_channel(
                 "/rotor/modes",
                 "usm.RotorModes",
-                &object_schema("usm.RotorModes", &[("q_m", arr), ("v_m_s", arr)]),
+                &object_schema(
+                    "usm.RotorModes",
+                    &[("q_m", arr), ("v_m_s", arr), ("harmonic_amplitude_m", arr)],
+                ),
             )
             .map_err(e)?,
         rotor: rec
@@ -976,6 +980,14 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     })
 }
 
+/// `[|q_0|, sqrt(cos_1^2 + sin_1^2), ...]`: the amplitude of every harmonic
+/// (index = wavelengths over the model; 0 the axial mode).
+fn harmonic_amplitudes(q: &[f64]) -> Vec<f64> {
+    let mut a = vec![q[0].abs()];
+    a.extend(q[1..].chunks_exact(2).map(|p| p[0].hypot(p[1])));
+    a
+}
+
 /// Writes `/checkpoint` at `t`, the end of a segment.
 #[allow(clippy::too_many_arguments)]
 fn write_checkpoint(
@@ -1045,6 +1057,7 @@ fn write_sample(
         time_ns,
         &json!({
             "q_m": qs, "v_m_s": &y[l.vs()],
+            "harmonic_amplitude_m": harmonic_amplitudes(qs),
             "operating_cos_m": qs[FourierBasis::cos_index(n)],
             "operating_sin_m": qs[FourierBasis::sin_index(n)],
             "operating_amplitude_m": system.operating_amplitude(y),
@@ -1054,7 +1067,8 @@ fn write_sample(
     rec.write_json(
         ch.rotor_modes,
         time_ns,
-        &json!({"q_m": &y[l.qr()], "v_m_s": &y[l.vr()]}),
+        &json!({"q_m": &y[l.qr()], "v_m_s": &y[l.vr()],
+                "harmonic_amplitude_m": harmonic_amplitudes(&y[l.qr()])}),
     )
     .map_err(e)?;
     let bounds = system.speed_bounds_rpm(t, y);

@@ -49,6 +49,10 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Stop where the energy balance first exceeds simulation.balance_tolerance
+        /// (the file is complete up to there; exit code 1).
+        #[arg(long)]
+        strict: bool,
         /// Warm start: begin from the complete state stored in this earlier
         /// run's /checkpoint (its end, or --at); the run then covers another
         /// duration_s of motor time. The model must be the same.
@@ -233,6 +237,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             quiet,
             from,
             at,
+            strict,
         } => {
             // Without a file: the built-in USR60 start-up, not the bare preset
             // (the preset's stuck layer does not start at 41 kHz: README).
@@ -248,8 +253,17 @@ fn run(cli: Cli) -> Result<(), CliError> {
                         "--duration-s = {d}: must be a finite number > 0"
                     )));
                 }
+                let periods = d * model.scenario.excitation.frequency_hz;
+                if periods > crate::scenario::MAX_PERIODS {
+                    return Err(CliError::Input(format!(
+                        "--duration-s = {d:e}: must be at most {:e} excitation periods ({:.4e} s)",
+                        crate::scenario::MAX_PERIODS,
+                        crate::scenario::MAX_PERIODS / model.scenario.excitation.frequency_hz
+                    )));
+                }
                 options.duration_s = d;
             }
+            options.strict = strict;
             if let Some(p) = layer_points {
                 if p < 8 * model.geometry.n_waves {
                     return Err(CliError::Input(format!(
@@ -659,6 +673,12 @@ fn print_summary(s: &crate::sim::RunSummary) {
         s.energy_balance_residual
     );
     println!("  samples             {:10} -> {}", s.samples, s.output);
+    if let Some(at) = s.balance_exceeded_at_s {
+        println!(
+            "warning: the energy balance exceeded simulation.balance_tolerance = {:e} first at t = {:.6e} s (worst {:.2e}): the run is not accurate from there; tighten simulation.relative_tolerance or see the README's known limitations",
+            s.balance_tolerance, at, s.energy_balance_worst
+        );
+    }
 }
 
 /// Output of `usm contact` (full-ring torque, per-wave forces).

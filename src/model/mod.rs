@@ -318,6 +318,20 @@ impl Model {
             s,
             model_preload_n,
         );
+        // The Kelvin-Voigt layer is linear only for compressions well below
+        // its height; one beyond it is outside the model.
+        if static_state.layer_compression_m >= p.layer_height_m {
+            let limit =
+                scenario.preload.force_n * p.layer_height_m / static_state.layer_compression_m;
+            return Err(ScenarioError::field(
+                "preload.force_n",
+                scenario.preload.force_n,
+                &format!(
+                    "below {limit:.4e} N: this preload compresses the {:e} m contact layer by {:.3e} m, beyond its height",
+                    p.layer_height_m, static_state.layer_compression_m
+                ),
+            ));
+        }
 
         // Resolved parameter table.
         for (name, value) in p.values() {

@@ -354,6 +354,15 @@ impl Recorder {
         self.finish_inner(&status, BTreeMap::new())
     }
 
+    /// [`Recorder::finish`] with more entries in the `run_status` record.
+    pub fn finish_with(
+        mut self,
+        status: RunStatus,
+        extra: BTreeMap<String, String>,
+    ) -> Result<FinishedRecording, RecordError> {
+        self.finish_inner(&status, extra)
+    }
+
     fn finish_inner(
         &mut self,
         status: &RunStatus,

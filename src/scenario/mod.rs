@@ -234,7 +234,21 @@ pub struct SimulationSection {
     pub absolute_tolerance: f64,
     /// Runge-Kutta pair: "dop853" (8th order) or "dopri5" (5th order).
     pub method: IntegrationMethod,
+    /// Bound on the energy balance residual relative to the energy supplied:
+    /// past it the summary warns, `run_status` records when, and
+    /// `usm run --strict` stops the run there.
+    pub balance_tolerance: f64,
+    /// Runaway protection: stop cleanly (file complete, reason recorded)
+    /// after this much wall time or this many integrator steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_wall_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<u64>,
 }
+
+/// Longest run a scenario may ask for, in excitation periods (at the usual
+/// 0.1 ms of motor time per wall second, 1e7 periods of 41 kHz take 70 hours).
+pub const MAX_PERIODS: f64 = 1e7;
 
 /// `simulation.method`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
@@ -252,6 +266,9 @@ impl Default for SimulationSection {
             relative_tolerance: 1.0e-7,
             absolute_tolerance: 1.0e-13,
             method: IntegrationMethod::Dop853,
+            balance_tolerance: 1.0e-6,
+            max_wall_s: None,
+            max_steps: None,
         }
     }
 }
@@ -607,6 +624,34 @@ impl Scenario {
         check("friction.alpha_s_m", f.alpha_s_m, Rule::Positive)?;
         let s = &self.simulation;
         check("simulation.duration_s", s.duration_s, Rule::Positive)?;
+        let periods = s.duration_s * self.excitation.frequency_hz;
+        if periods > MAX_PERIODS {
+            return Err(ScenarioError::field(
+                "simulation.duration_s",
+                format!("{:e}", s.duration_s),
+                &format!(
+                    "at most {:e} excitation periods ({:.4e} s at {} Hz)",
+                    MAX_PERIODS,
+                    MAX_PERIODS / self.excitation.frequency_hz,
+                    self.excitation.frequency_hz
+                ),
+            ));
+        }
+        check(
+            "simulation.balance_tolerance",
+            s.balance_tolerance,
+            Rule::Positive,
+        )?;
+        if let Some(w) = s.max_wall_s {
+            check("simulation.max_wall_s", w, Rule::Positive)?;
+        }
+        if s.max_steps == Some(0) {
+            return Err(ScenarioError::field(
+                "simulation.max_steps",
+                0,
+                "an integer >= 1",
+            ));
+        }
         check(
             "simulation.relative_tolerance",
             s.relative_tolerance,

@@ -28,6 +28,8 @@ pub struct RunOptions {
     pub rtol: f64,
     pub method: Method,
     pub show_progress: bool,
+    /// Stop the run where the energy balance first exceeds its bound.
+    pub strict: bool,
     /// Start from this checkpoint of an earlier run instead of rest; the run
     /// then covers `[checkpoint.t_s, checkpoint.t_s + duration_s]`.
     pub warm_start: Option<Checkpoint>,
@@ -172,6 +174,7 @@ impl RunOptions {
                 crate::scenario::IntegrationMethod::Dopri5 => Method::Dopri5,
             },
             show_progress: true,
+            strict: false,
             warm_start: None,
         }
     }
@@ -201,6 +204,11 @@ pub struct RunSummary {
     pub step_limiters: StepLimiters,
     /// Energy balance residual / energy supplied (input and preload work) at the last sample.
     pub energy_balance_residual: f64,
+    /// Largest |residual| / energy supplied over the samples, the bound, and
+    /// the first sample time it was exceeded.
+    pub energy_balance_worst: f64,
+    pub balance_tolerance: f64,
+    pub balance_exceeded_at_s: Option<f64>,
     pub samples: u64,
     pub output: String,
 }
@@ -770,6 +778,10 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     };
     let mut scratch = vec![0.0; layout.dim()];
     let mut status = RunStatus::Completed;
+    let balance_tolerance = model.scenario.simulation.balance_tolerance;
+    let mut balance_exceeded_at: Option<f64> = None;
+    let mut worst_balance = 0.0f64;
+    let mut strict_stop = false;
     let mut tail: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
     let mut events = 0u64;
     let mut samples = 0u64;
@@ -847,6 +859,37 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             checkpoint(&mut rec, &integrator, &system, t, &prev_states)?;
             break;
         }
+        let sim = &model.scenario.simulation;
+        let steps = {
+            let st = integrator.total_stats();
+            st.accepted_steps + st.rejected_steps
+        };
+        // Checked from the end of the first segment on (a restart point exists).
+        let runaway = if t <= t_start {
+            None
+        } else if sim
+            .max_wall_s
+            .is_some_and(|w| wall.elapsed().as_secs_f64() > w)
+        {
+            Some(format!(
+                "simulation.max_wall_s = {} reached",
+                sim.max_wall_s.unwrap_or(0.0)
+            ))
+        } else if sim.max_steps.is_some_and(|m| steps > m) {
+            Some(format!(
+                "simulation.max_steps = {} reached ({steps} steps)",
+                sim.max_steps.unwrap_or(0)
+            ))
+        } else {
+            None
+        };
+        if let Some(why) = runaway {
+            status = RunStatus::Interrupted {
+                reason: format!("{why} at t = {t:.6e} s"),
+            };
+            checkpoint(&mut rec, &integrator, &system, t, &prev_states)?;
+            break;
+        }
         let mut t_end = (t + segment).min(end_s);
         // Checkpoints at multiples of output.checkpoint_every_s end a segment.
         let mut checkpoint_due = false;
@@ -900,6 +943,23 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             last_balance = balance;
             last_speed = speed;
             samples += 1;
+            worst_balance = worst_balance.max(balance.abs());
+            if balance.abs() > balance_tolerance && balance_exceeded_at.is_none() {
+                balance_exceeded_at = Some(ts);
+                if options.strict {
+                    status = RunStatus::Failed {
+                        reason: format!(
+                            "energy balance residual {balance:.3e} of the energy supplied exceeds simulation.balance_tolerance = {balance_tolerance:e} at t = {ts:.6e} s (--strict)"
+                        ),
+                    };
+                    strict_stop = true;
+                    t = ts;
+                    break;
+                }
+            }
+        }
+        if strict_stop {
+            break;
         }
         let n_changes = buffer.change_times.len();
         events += write_topology_events(
@@ -949,7 +1009,23 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         None => format!("run {} at t = {t:.6e} s", status.as_str()),
     };
     write_log(&mut rec, ch.log, (t * 1e9).round() as u64, level, &end_text)?;
-    let finished = rec.finish(status).map_err(|e| e.to_string())?;
+    if let Some(at) = balance_exceeded_at {
+        let text = format!(
+            "energy balance exceeded simulation.balance_tolerance = {balance_tolerance:e} first at t = {at:.6e} s (worst {worst_balance:.3e})"
+        );
+        write_log(&mut rec, ch.log, (t * 1e9).round() as u64, 3, &text)?;
+    }
+    let mut extra = BTreeMap::from([
+        (
+            "balance_tolerance".to_string(),
+            format!("{balance_tolerance:e}"),
+        ),
+        ("balance_worst".to_string(), format!("{worst_balance:e}")),
+    ]);
+    if let Some(at) = balance_exceeded_at {
+        extra.insert("balance_exceeded_at_s".to_string(), format!("{at:e}"));
+    }
+    let finished = rec.finish_with(status, extra).map_err(|e| e.to_string())?;
     let n = tail.len().max(1) as f64;
     let mean = |k: usize| {
         tail.iter()
@@ -975,6 +1051,9 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         step_limiters: StepLimiters::from_dominance(&layout, &stats.error_dominance),
         rhs_evaluations: stats.rhs_evaluations,
         energy_balance_residual: last_balance,
+        energy_balance_worst: worst_balance,
+        balance_tolerance,
+        balance_exceeded_at_s: balance_exceeded_at,
         samples,
         output: finished.path.display().to_string(),
     })
@@ -1165,6 +1244,7 @@ fn write_sample(
         tail.push((t, speed_rpm, torque_nm, p[0] / frac, p_out));
     }
     let scale = energy_supplied_scale(acc);
-    let rel = if scale > 0.0 { residual / scale } else { 0.0 };
+    // Below a picojoule supplied (the first steps) the ratio means nothing.
+    let rel = if scale > 1e-12 { residual / scale } else { 0.0 };
     Ok((rel, speed_rpm))
 }

@@ -83,6 +83,21 @@ fn balance_at_prescribed_speed(speed_rpm: f64) {
     // the rotor receives power from the rig: the output work is negative.
     let out_final = energy.last().unwrap().1["output_j"].as_f64().unwrap();
     assert!(out_final < 0.0, "{speed_rpm} rpm: output work {out_final}");
+    // The recorded energy supplied is the electrical input, the rig's work
+    // (the negative part of the output work) and the preload work, to 1e-12.
+    for (t, e) in &energy {
+        let f = |k: &str| e[k].as_f64().unwrap();
+        let rig = (-f("output_j")).max(0.0);
+        assert_eq!(f("rig_work_j"), rig, "t = {t}");
+        let want = f("input_j").abs() + rig + f("preload_work_j").abs();
+        assert!(
+            (f("supplied_j") - want).abs() <= 1e-12 * want.max(1e-300),
+            "t = {t}"
+        );
+    }
+    // In the dragging and braking quadrants the rig supplies most of it.
+    let last = &energy.last().unwrap().1;
+    assert!(last["rig_work_j"].as_f64().unwrap() > 0.0);
     let rotor = read_messages(&path, "/rotor/state").unwrap();
     let speed = rotor.last().unwrap().1["speed_rpm"].as_f64().unwrap();
     assert!((speed - speed_rpm).abs() < 1e-9, "prescribed speed {speed}");

@@ -669,7 +669,7 @@ fn print_summary(s: &crate::sim::RunSummary) {
         s.accepted_steps, s.rejected_steps, s.rhs_evaluations
     );
     println!(
-        "  energy balance      {:10.2e} of the energy supplied (input + preload work)",
+        "  energy balance      {:10.2e} of the energy supplied (input + preload work + the rig's work)",
         s.energy_balance_residual
     );
     println!("  samples             {:10} -> {}", s.samples, s.output);

@@ -598,7 +598,12 @@ fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
                     &ENERGY_NAMES
                         .iter()
                         .map(|n| (*n, "number"))
-                        .chain([("stored_j", "number"), ("balance_residual_j", "number")])
+                        .chain([
+                            ("stored_j", "number"),
+                            ("rig_work_j", "number"),
+                            ("supplied_j", "number"),
+                            ("balance_residual_j", "number"),
+                        ])
                         .collect::<Vec<_>>(),
                 ),
             )
@@ -1237,6 +1242,14 @@ fn write_sample(
         energy.insert(name.to_string(), json!(v / frac));
     }
     energy.insert("stored_j".into(), json!(stored / frac));
+    energy.insert(
+        "rig_work_j".into(),
+        json!(super::system::rig_work(acc) / frac),
+    );
+    energy.insert(
+        "supplied_j".into(),
+        json!(energy_supplied_scale(acc) / frac),
+    );
     energy.insert("balance_residual_j".into(), json!(residual / frac));
     rec.write_json(ch.energy, time_ns, &serde_json::Value::Object(energy))
         .map_err(e)?;

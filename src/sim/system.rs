@@ -53,12 +53,24 @@ pub fn energy_balance_residual(accumulators: &[f64], stored_change_j: f64) -> f6
         - stored_change_j
 }
 
-/// Scale of the balance: the magnitudes of the works done on the motor.
+/// Index in [`ENERGY_NAMES`] of the output work (negative when the load
+/// drives the motor: the dragging and braking quadrants).
+pub const OUTPUT_ENERGY: usize = 7;
+
+/// Work the rig has done on the motor: the negative part of the net output work.
+pub fn rig_work(accumulators: &[f64]) -> f64 {
+    (-accumulators[OUTPUT_ENERGY]).max(0.0)
+}
+
+/// Scale of the balance: the magnitudes of the works done on the motor
+/// (electrical input, preload work) plus the rig's work where the load
+/// supplies energy.
 pub fn energy_supplied_scale(accumulators: &[f64]) -> f64 {
     SUPPLIED_ENERGIES
         .iter()
         .map(|&i| accumulators[i].abs())
-        .sum()
+        .sum::<f64>()
+        + rig_work(accumulators)
 }
 
 /// Index ranges of the state vector.

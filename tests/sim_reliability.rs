@@ -141,3 +141,63 @@ fn inputs_outside_the_model_are_refused_with_one_line() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("beyond its height"), "{err}");
 }
+
+/// SIGKILL of a child `usm run`: every segment written before the kill reads
+/// back (the run flushes a chunk after each segment of 5 excitation periods),
+/// and `usm inspect` and `usm analyze` say the file is truncated and use it.
+#[test]
+fn killed_run_leaves_a_readable_file() {
+    let path = out("killed.mcap");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_usm"))
+        .args(["run", "--quiet", "--layer-points", "48", "-o"])
+        .arg(&path)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Until at least ten periods are on disk (a few seconds at most), then SIGKILL.
+    let start = std::time::Instant::now();
+    loop {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let n = usm::record::McapSummary::read(&path)
+            .map(|s| s.message_counts.get("/rotor/state").copied().unwrap_or(0))
+            .unwrap_or(0);
+        if n >= 10 * 32 || start.elapsed().as_secs() > 120 {
+            break;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let s = McapSummary::read(&path).unwrap();
+    assert!(
+        matches!(s.source, usm::record::SummarySource::Scan { .. }),
+        "{:?}",
+        s.source
+    );
+    assert_eq!(s.run_status(), None);
+    // Every complete message reads back (the scan may end with the error of a
+    // chunk cut by the kill), each a whole sample, in order.
+    let mut states = Vec::new();
+    let _ = usm::record::for_each_message(&path, Some("/rotor/state"), |m| {
+        let v: serde_json::Value = m.json().unwrap();
+        assert!(v["speed_rpm"].is_number());
+        states.push(m.time_ns);
+        std::ops::ControlFlow::Continue(())
+    });
+    assert!(
+        states.len() >= 10 * 32,
+        "{} samples read back",
+        states.len()
+    );
+    assert!(states.windows(2).all(|w| w[1] > w[0]));
+    let o = Command::new(env!("CARGO_BIN_EXE_usm"))
+        .args(["inspect"])
+        .arg(&path)
+        .args(["--every", "100000"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("# truncated"));
+    let r = usm::analysis::analyze(&path, &Default::default()).unwrap();
+    assert!(r.truncated.is_some());
+    assert!(r.periods >= 8, "{}", r.periods);
+}

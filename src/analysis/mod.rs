@@ -535,7 +535,20 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     let to_ns = o
         .to_s
         .map_or(u64::MAX, |t| (t.max(0.0) * 1e9).round() as u64);
-    let (c, truncated) = read_columns(path, from_ns, to_ns)?;
+    let (c, mut truncated) = read_columns(path, from_ns, to_ns)?;
+    // A file the writer never finished (killed between chunks) ends cleanly
+    // but has no summary section.
+    if truncated.is_none() {
+        if let Ok(s) = &summary {
+            if matches!(s.source, crate::record::SummarySource::Scan { .. }) {
+                truncated = Some(format!(
+                    "the writer did not finish the file (killed?); analysed the {} samples up to t = {:.6} ms",
+                    c.stator_t.len(),
+                    c.stator_t.last().copied().unwrap_or(0.0) * 1e3
+                ));
+            }
+        }
+    }
     for (topic, t) in [
         ("/stator/modes", &c.stator_t),
         ("/rotor/state", &c.rotor_t),

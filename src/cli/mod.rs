@@ -549,19 +549,48 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 summary.message_count,
                 summary.run_status()
             );
-            let msgs = crate::record::read_messages(&file, &topic).map_err(input)?;
-            for (k, (t, v)) in msgs.iter().enumerate() {
-                if k % every.max(1) != 0 {
-                    continue;
-                }
-                let obj = v.as_object().cloned().unwrap_or_default();
-                let mut line = format!("{:.9}", *t as f64 * 1e-9);
-                for (name, value) in obj.iter() {
-                    if (field.is_empty() && value.is_number()) || field.contains(name) {
-                        line.push_str(&format!(" {name}={value}"));
+            if let crate::record::SummarySource::Scan { stopped_by } = &summary.source {
+                println!(
+                    "# truncated: the writer did not finish the file (killed?){}; showing the {} complete messages it holds",
+                    stopped_by
+                        .as_ref()
+                        .map(|w| format!(", it ends early: {w}"))
+                        .unwrap_or_default(),
+                    summary.message_count
+                );
+            }
+            let mut k = 0usize;
+            let mut bad = None;
+            let result = crate::record::for_each_message(&file, Some(&topic), |m| {
+                if k % every.max(1) == 0 {
+                    match m.json::<serde_json::Value>() {
+                        Ok(v) => {
+                            let obj = v.as_object().cloned().unwrap_or_default();
+                            let mut line = format!("{:.9}", m.time_ns as f64 * 1e-9);
+                            for (name, value) in obj.iter() {
+                                if (field.is_empty() && value.is_number()) || field.contains(name) {
+                                    line.push_str(&format!(" {name}={value}"));
+                                }
+                            }
+                            println!("{line}");
+                        }
+                        Err(e) => {
+                            bad = Some(format!("{topic} at {} ns is not JSON: {e}", m.time_ns));
+                            return std::ops::ControlFlow::Break(());
+                        }
                     }
                 }
-                println!("{line}");
+                k += 1;
+                std::ops::ControlFlow::Continue(())
+            });
+            if let Some(b) = bad {
+                return Err(CliError::Input(b));
+            }
+            match result {
+                Ok(_) => {}
+                // A truncated file: what it holds was printed; the header said so.
+                Err(_) if matches!(summary.source, crate::record::SummarySource::Scan { .. }) => {}
+                Err(e) => return Err(input(e)),
             }
             Ok(())
         }

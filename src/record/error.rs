@@ -101,7 +101,7 @@ impl RecordError {
         RecordError::Mcap {
             path: path.to_path_buf(),
             action,
-            detail,
+            detail: one_line(&detail),
             source,
         }
     }
@@ -112,5 +112,54 @@ impl RecordError {
             action,
             source,
         }
+    }
+}
+
+/// The parser's messages can span lines, with terminal colours and a drawn
+/// backtrace: an error of ours is one line, so keep the text lines, without
+/// escape sequences and the backtrace's frame lines, joined by "; ".
+fn one_line(text: &str) -> String {
+    let mut clean = String::with_capacity(text.len());
+    let mut chars = text.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            // CSI sequence: ESC [ ... final byte in @..~
+            if chars.peek() == Some(&'[') {
+                chars.next();
+                for d in chars.by_ref() {
+                    if ('@'..='~').contains(&d) {
+                        break;
+                    }
+                }
+            }
+            continue;
+        }
+        clean.push(c);
+    }
+    clean
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        // Drop the drawn frame, the backtrace's title and its numbered frames
+        // (but keep a numbered line that carries the error itself).
+        .filter(|l| l.chars().any(char::is_alphanumeric))
+        .filter(|l| !l.contains("Backtrace"))
+        .filter(|l| !l.starts_with(|c: char| c.is_ascii_digit()) || l.contains("Error"))
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn parser_messages_become_one_line() {
+        let text = "Record parse failed: \n \u{1b}[1m\u{1b}[1m╺━━┅ Backtrace ┅━━╸\u{1b}[22m\n\n 0: \u{1b}[1mError: not enough bytes\u{1b}[22m\n   While parsing field 'inner'\n ╺━━━━━╸\n";
+        let one = super::one_line(text);
+        assert_eq!(one.lines().count(), 1, "{one}");
+        assert!(!one.contains('\u{1b}'));
+        assert!(
+            one.contains("Record parse failed") && one.contains("not enough bytes"),
+            "{one}"
+        );
     }
 }

@@ -120,6 +120,10 @@ pub struct HarmonicReport {
     /// fitted on that growth, its dominant frequency and when it passes the
     /// stated fraction of the operating amplitude.
     pub grows: bool,
+    /// The operating wave's family (wave number a multiple of the operating
+    /// one, stator or rotor): driven at multiples of the drive, so its rise is
+    /// the forced response building up, not a parasitic mode.
+    pub driven: bool,
     pub growth_rate_1_s: Option<f64>,
     /// Period end times bounding the stretch the growth rate is fitted on.
     pub growth_from_s: Option<f64>,
@@ -632,6 +636,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
                 max_m: amp.iter().cloned().fold(0.0, f64::max),
                 rate_1_s: log_rate(&ends_b, &amp),
                 grows: growth.is_some() && !(body == "stator" && j == n_op),
+                driven: j % n_op == 0,
                 growth_rate_1_s: growth.as_ref().map(|g| g.0),
                 growth_from_s: growth.as_ref().map(|g| ends_b[g.2 .0]),
                 growth_to_s: growth.as_ref().map(|g| ends_b[g.2 .1]),
@@ -963,7 +968,16 @@ impl Report {
                 .map(|r| format!(", beat amplitude rate {r:.0} 1/s"))
                 .unwrap_or_default()
         );
-        let mut growing: Vec<&HarmonicReport> = self.harmonics.iter().filter(|h| h.grows).collect();
+        let mut growing: Vec<&HarmonicReport> = self
+            .harmonics
+            .iter()
+            .filter(|h| h.grows && !h.driven)
+            .collect();
+        let driven = self
+            .harmonics
+            .iter()
+            .filter(|h| h.grows && h.driven)
+            .count();
         // The largest first: those are the ones that matter to the motor.
         growing.sort_by(|a, b| b.last_m.total_cmp(&a.last_m));
         if growing.is_empty() {
@@ -999,6 +1013,12 @@ impl Report {
                 s,
                 "  growing harmonics  {} more (table below)",
                 growing.len() - 4
+            );
+        }
+        if driven > 0 {
+            let _ = writeln!(
+                s,
+                "  driven harmonics   {driven} of the operating wave's family rise too (its forced response building up; table below)"
             );
         }
         if self.squeal.is_empty() {

@@ -435,19 +435,23 @@ fn operating_harmonic(path: &Path) -> Result<usize, String> {
 }
 
 /// Harmonic `j`'s amplitude per period from flat coefficient rows.
+/// Harmonic `j`'s cos coordinate and amplitude `sqrt(cos^2 + sin^2)` in one
+/// coefficient row (0 where the row is shorter).
+fn cos_coordinate(q: &[f64], j: usize) -> f64 {
+    q.get(2 * j - 1).copied().unwrap_or(0.0)
+}
+
+fn amplitude(q: &[f64], j: usize) -> f64 {
+    cos_coordinate(q, j).hypot(q.get(2 * j).copied().unwrap_or(0.0))
+}
+
 fn harmonic_per_period(rows: &[Vec<f64>], groups: &[std::ops::Range<usize>], j: usize) -> Vec<f64> {
     groups
         .iter()
         .map(|g| {
             rows[g.clone()]
                 .iter()
-                .map(|q| {
-                    let (a, b) = (
-                        q.get(2 * j - 1).copied().unwrap_or(0.0),
-                        q.get(2 * j).copied().unwrap_or(0.0),
-                    );
-                    a.hypot(b)
-                })
+                .map(|q| amplitude(q, j))
                 .fold(0.0, f64::max)
         })
         .collect()
@@ -619,10 +623,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
             let frequency_hz = growth.as_ref().and_then(|(_, seg, _)| {
                 let lo = groups_b[seg.start].start;
                 let hi = groups_b[seg.end - 1].end;
-                let x: Vec<f64> = rows[lo..hi]
-                    .iter()
-                    .map(|q| q.get(2 * j - 1).copied().unwrap_or(0.0))
-                    .collect();
+                let x: Vec<f64> = rows[lo..hi].iter().map(|q| cos_coordinate(q, j)).collect();
                 (x.len() >= 8).then(|| {
                     let s = Spectrum::new(&x, dt);
                     s.peaks(0.0, 0.0).first().map(|p| p.frequency_hz)
@@ -652,16 +653,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     }
 
     // Beating: envelope of the operating pair.
-    let env_samples: Vec<f64> = c
-        .stator
-        .iter()
-        .map(|q| {
-            q.get(2 * n_op - 1)
-                .copied()
-                .unwrap_or(0.0)
-                .hypot(q.get(2 * n_op).copied().unwrap_or(0.0))
-        })
-        .collect();
+    let env_samples: Vec<f64> = c.stator.iter().map(|q| amplitude(q, n_op)).collect();
     let (emax, emin) = op_amp
         .iter()
         .fold((0.0f64, f64::INFINITY), |(a, b), &v| (a.max(v), b.min(v)));
@@ -670,11 +662,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     } else {
         0.0
     };
-    let op_cos: Vec<f64> = c
-        .stator
-        .iter()
-        .map(|q| q.get(2 * n_op - 1).copied().unwrap_or(0.0))
-        .collect();
+    let op_cos: Vec<f64> = c.stator.iter().map(|q| cos_coordinate(q, n_op)).collect();
     let op_spec = Spectrum::new(&op_cos, dt);
     let op_main = op_spec.amplitude_at(f0).max(1e-300);
     let side_peaks: Vec<Component> = op_spec
@@ -725,17 +713,13 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     // Squeal.
     let mut squeal = Vec::new();
     if op_main > 1e-299 {
-        for (j, h) in harmonics.iter().enumerate() {
-            if h.body != "stator" {
-                continue;
-            }
+        for h in harmonics.iter().filter(|h| h.body == "stator") {
             let x: Vec<f64> = c
                 .stator
                 .iter()
-                .map(|q| q.get(2 * h.harmonic - 1).copied().unwrap_or(0.0))
+                .map(|q| cos_coordinate(q, h.harmonic))
                 .collect();
             let s = Spectrum::new(&x, dt);
-            let _ = j;
             squeal.extend(non_harmonic_components(
                 &format!("stator harmonic {}", h.harmonic),
                 &s,

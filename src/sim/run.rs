@@ -148,15 +148,15 @@ pub fn read_checkpoint(file: &Path, at_s: Option<f64>) -> Result<Checkpoint, Str
     };
     pick.map(|(_, c)| c.clone()).ok_or_else(|| {
         let times: Vec<String> = all.iter().map(|(_, c)| format!("{:e}", c.t_s)).collect();
+        let which = at_s.map_or(String::new(), |t| format!(" at or before t = {t:e} s"));
+        let listed = if times.is_empty() {
+            "none".to_string()
+        } else {
+            times.join(", ")
+        };
         format!(
-            "{}: no checkpoint at or before t = {} s (checkpoints at: {})",
-            file.display(),
-            at_s.map_or("the end".to_string(), |t| format!("{t:e}")),
-            if times.is_empty() {
-                "none".to_string()
-            } else {
-                times.join(", ")
-            }
+            "{}: no checkpoint{which} (checkpoints at: {listed})",
+            file.display()
         )
     })
 }

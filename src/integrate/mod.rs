@@ -166,6 +166,9 @@ impl Observer for () {}
 /// Runge-Kutta pair.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Method {
+    /// Bogacki-Shampine 3(2), cubic Hermite dense output, 3 rhs evaluations
+    /// per step (FSAL).
+    Bs3,
     /// Dormand-Prince 5(4), 4th-order dense output, 6 rhs evaluations per step.
     #[default]
     Dopri5,
@@ -233,6 +236,7 @@ impl Settings {
     /// Hairer's controller constants for the chosen method.
     pub fn new(method: Method) -> Self {
         let (min_factor, max_factor, beta) = match method {
+            Method::Bs3 => (0.2, 5.0, 0.08),
             Method::Dopri5 => (0.2, 10.0, 0.04),
             Method::Dop853 => (1.0 / 3.0, 6.0, 0.0),
         };
@@ -725,7 +729,7 @@ impl Integrator {
         let expo1 = 1.0 / rk::error_exponent_order(method)
             - self.settings.beta
                 * match method {
-                    Method::Dopri5 => 0.75,
+                    Method::Bs3 | Method::Dopri5 => 0.75,
                     Method::Dop853 => 0.2,
                 };
         let (safety, min_factor, max_factor, beta) = (
@@ -915,7 +919,7 @@ impl Integrator {
                 0
             };
             let sig_changed_at_end = sig_end != sig_left;
-            let dense_ready = method == Method::Dopri5 || m > 0 || wants_steps || sample_inside;
+            let dense_ready = method != Method::Dop853 || m > 0 || wants_steps || sample_inside;
             if dense_ready || sig_changed_at_end {
                 rk::prepare_dense(
                     method,

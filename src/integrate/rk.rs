@@ -2,7 +2,7 @@
 //! dense-output coefficients and their evaluation. Everything works on
 //! caller-owned flat buffers so nothing allocates.
 
-use super::tableau::{dop853, dp5};
+use super::tableau::{bs3, dop853, dp5};
 use super::{Method, OdeSystem};
 
 /// Result of one trial step.
@@ -18,6 +18,7 @@ pub(crate) enum Trial {
 /// Stage buffers needed by a method (in units of the state dimension).
 pub(crate) fn stage_count(method: Method) -> usize {
     match method {
+        Method::Bs3 => bs3::STAGES,
         Method::Dopri5 => dp5::STAGES,
         Method::Dop853 => dop853::TOTAL_STAGES,
     }
@@ -26,6 +27,7 @@ pub(crate) fn stage_count(method: Method) -> usize {
 /// Coefficient vectors of the dense-output polynomial.
 pub(crate) fn dense_coefficient_count(method: Method) -> usize {
     match method {
+        Method::Bs3 => 4,
         Method::Dopri5 => 5,
         Method::Dop853 => 8,
     }
@@ -34,6 +36,7 @@ pub(crate) fn dense_coefficient_count(method: Method) -> usize {
 /// Order used in the initial step guess and the step-size exponent.
 pub(crate) fn error_exponent_order(method: Method) -> f64 {
     match method {
+        Method::Bs3 => 3.0,
         Method::Dopri5 => 5.0,
         Method::Dop853 => 8.0,
     }
@@ -42,6 +45,7 @@ pub(crate) fn error_exponent_order(method: Method) -> f64 {
 /// Index of the stage that holds f(t + h, y_new) after an accepted step.
 pub(crate) fn fsal_stage(method: Method) -> usize {
     match method {
+        Method::Bs3 => 3,
         Method::Dopri5 => 6,
         Method::Dop853 => 12,
     }
@@ -127,27 +131,22 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
 ) -> Trial {
     let n = y.len();
     match method {
-        Method::Dopri5 => {
-            run_stages(
-                system,
-                &dp5::A,
-                &dp5::C,
-                1..6,
-                t,
-                h,
-                y,
-                k,
-                y_stage,
-                rhs_evaluations,
-            );
-            combine(y, h, dp5::A[6], k, n, y_new);
+        Method::Bs3 | Method::Dopri5 => {
+            // Explicit FSAL pairs: the last stage is f at the solution.
+            let (a, c, e): (&[&[f64]], &[f64], &[f64]) = match method {
+                Method::Bs3 => (&bs3::A, &bs3::C, &bs3::E),
+                _ => (&dp5::A, &dp5::C, &dp5::E),
+            };
+            let last = a.len() - 1;
+            run_stages(system, a, c, 1..last, t, h, y, k, y_stage, rhs_evaluations);
+            combine(y, h, a[last], k, n, y_new);
             if first_non_finite(y_new).is_some() {
-                return non_finite_cause(&k[..6 * n]);
+                return non_finite_cause(&k[..last * n]);
             }
-            system.rhs(t + h, y_new, &mut k[6 * n..7 * n]);
+            system.rhs(t + h, y_new, &mut k[last * n..(last + 1) * n]);
             *rhs_evaluations += 1;
             let error = &mut *scratch;
-            weighted_stage_sum(&dp5::E, k, n, error);
+            weighted_stage_sum(e, k, n, error);
             let mut sum = 0.0;
             let mut dominant = (0, 0.0);
             for i in 0..n {
@@ -276,6 +275,7 @@ pub(crate) fn prepare_dense<S: OdeSystem + ?Sized>(
         }
     }
     match method {
+        Method::Bs3 => {}
         Method::Dopri5 => {
             let r4 = &mut dense[4 * n..5 * n];
             weighted_stage_sum(&dp5::D, k, n, r4);
@@ -307,17 +307,23 @@ pub(crate) fn prepare_dense<S: OdeSystem + ?Sized>(
 pub(crate) fn eval_dense(method: Method, dense: &[f64], n: usize, theta: f64, out: &mut [f64]) {
     let theta1 = 1.0 - theta;
     let r = |c: usize| &dense[c * n..(c + 1) * n];
-    let (r0, r1, r2, r3, r4) = (r(0), r(1), r(2), r(3), r(4));
+    let (r0, r1, r2, r3) = (r(0), r(1), r(2), r(3));
     let out = &mut out[..n];
     match method {
+        Method::Bs3 => {
+            for i in 0..n {
+                out[i] = r0[i] + theta * (r1[i] + theta1 * (r2[i] + theta * r3[i]));
+            }
+        }
         Method::Dopri5 => {
+            let r4 = r(4);
             for i in 0..n {
                 out[i] =
                     r0[i] + theta * (r1[i] + theta1 * (r2[i] + theta * (r3[i] + theta1 * r4[i])));
             }
         }
         Method::Dop853 => {
-            let (r5, r6, r7) = (r(5), r(6), r(7));
+            let (r4, r5, r6, r7) = (r(4), r(5), r(6), r(7));
             for i in 0..n {
                 let par = r4[i] + theta * (r5[i] + theta1 * (r6[i] + theta * r7[i]));
                 out[i] =

@@ -1,9 +1,25 @@
-//! Butcher tableaux of Dormand-Prince 5(4) and DOP853 (Hairer, Norsett & Wanner,
+//! Butcher tableaux of Bogacki-Shampine 3(2), Dormand-Prince 5(4) and DOP853 (Hairer, Norsett & Wanner,
 //! "Solving Ordinary Differential Equations I", codes DOPRI5 and DOP853).
 //!
 //! Rows of `A` are stored without trailing zeros; row `s` has `s` entries and
 //! gives stage `s + 1` (0-based stage `s`).
 #![allow(clippy::excessive_precision, clippy::unreadable_literal)]
+
+/// Bogacki-Shampine 3(2) (Bogacki & Shampine 1989, Appl. Math. Lett. 2:321):
+/// 4 stages, the 4th is the FSAL derivative at the new point; dense output
+/// is the cubic Hermite interpolant of the step's end values and slopes.
+pub(crate) mod bs3 {
+    pub const STAGES: usize = 4;
+    pub const C: [f64; 4] = [0.0, 0.5, 0.75, 1.0];
+    pub const A: [&[f64]; 4] = [&[], &[0.5], &[0.0, 0.75], &[2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0]];
+    /// b - b_hat with b_hat = (7/24, 1/4, 1/3, 1/8).
+    pub const E: [f64; 4] = [
+        2.0 / 9.0 - 7.0 / 24.0,
+        1.0 / 3.0 - 1.0 / 4.0,
+        4.0 / 9.0 - 1.0 / 3.0,
+        -1.0 / 8.0,
+    ];
+}
 
 /// Dormand-Prince 5(4): 7 stages, the 7th is the FSAL derivative at the new point.
 pub(crate) mod dp5 {

@@ -232,7 +232,8 @@ pub struct SimulationSection {
     pub duration_s: f64,
     pub relative_tolerance: f64,
     pub absolute_tolerance: f64,
-    /// Runge-Kutta pair: "dop853" (8th order) or "dopri5" (5th order).
+    /// Runge-Kutta pair: "dop853" (8th order), "dopri5" (5th order) or
+    /// "bs3" (Bogacki-Shampine, 3rd order).
     pub method: IntegrationMethod,
     /// Bound on the energy balance residual relative to the energy supplied:
     /// past it the summary warns, `run_status` records when, and
@@ -257,6 +258,7 @@ pub enum IntegrationMethod {
     #[default]
     Dop853,
     Dopri5,
+    Bs3,
 }
 
 impl Default for SimulationSection {

@@ -172,6 +172,7 @@ impl RunOptions {
             method: match s.simulation.method {
                 crate::scenario::IntegrationMethod::Dop853 => Method::Dop853,
                 crate::scenario::IntegrationMethod::Dopri5 => Method::Dopri5,
+                crate::scenario::IntegrationMethod::Bs3 => Method::Bs3,
             },
             show_progress: true,
             strict: false,
@@ -672,8 +673,9 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     }
     atol[layout.c()] = 1e-9;
     atol[layout.cd()] = 1e-7;
+    let shear_atol: f64 = std::env::var("USM_SHEAR_ATOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13);
     for i in layout.shear() {
-        atol[i] = 1e-13;
+        atol[i] = shear_atol;
     }
     // Point modes are constant between events (derivative zero).
     for i in layout.modes() {

@@ -1,5 +1,6 @@
 //! Command-line interface (`usm ...`). Input errors print one line and exit 2.
 
+pub mod bench;
 pub mod plot;
 
 use std::path::PathBuf;
@@ -71,14 +72,25 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
-    /// Benchmark: motor milliseconds per wall second, rhs evaluations per second, peak memory.
+    /// Benchmark on the dragging quadrant: motor milliseconds per wall
+    /// second, rhs evaluations, steps, peak memory; `--compare` runs two
+    /// schemes in one process.
     Bench {
         /// Simulated time in seconds.
         #[arg(long, default_value_t = 5e-3)]
         duration_s: f64,
-        /// Friction law (smoothed or coulomb).
+        /// Friction law (smoothed, coulomb or slip).
         #[arg(long, default_value = "smoothed")]
         law: String,
+        /// Time-stepping scheme (dopri5, dop853 or ark548; default: the default scheme).
+        #[arg(long)]
+        scheme: Option<String>,
+        /// Also run the reference scheme (dop853, the scheme of usm 0.1-0.3, or
+        /// the one given) and print both throughputs, their ratio and the
+        /// deviation of the mean torque, operating amplitude and current
+        /// amplitude over the last 20 % of the window.
+        #[arg(long, num_args = 0..=1, default_missing_value = "dop853")]
+        compare: Option<String>,
     },
     /// Steady contact of a prescribed travelling wave on the rigid rotor held
     /// at the axial position where the normal force equals the preload.
@@ -472,67 +484,48 @@ fn run(cli: Cli) -> Result<(), CliError> {
             print_summary(&s);
             Ok(())
         }
-        Command::Bench { duration_s, law } => {
-            let mut sc = Scenario::from_toml_str(
-                include_str!("../../scenarios/usr60-dragging.toml"),
-                "built-in usr60-dragging",
-            )
-            .map_err(input)?;
-            sc.friction.law = match law.as_str() {
-                "smoothed" => crate::scenario::FrictionLawName::Smoothed,
-                "coulomb" => crate::scenario::FrictionLawName::Coulomb,
-                "slip" => crate::scenario::FrictionLawName::Slip,
-                other => {
-                    return Err(CliError::Input(format!(
-                        "--law = {other}: must be smoothed, coulomb or slip"
-                    )))
-                }
+        Command::Bench {
+            duration_s,
+            law,
+            scheme,
+            compare,
+        } => {
+            let law_name = bench::parse_law(&law).map_err(CliError::Input)?;
+            let scheme = match scheme {
+                Some(s) => bench::parse_scheme(&s).map_err(CliError::Input)?,
+                None => crate::scenario::IntegrationMethod::default(),
             };
+            let reference = compare
+                .map(|s| bench::parse_scheme(&s))
+                .transpose()
+                .map_err(CliError::Input)?;
+            let sc = bench::scenario(law_name).map_err(CliError::Input)?;
             let model = Model::build(&sc).map_err(input)?;
-            let mut options = crate::sim::RunOptions::from_model(&model);
-            options.duration_s = duration_s;
-            options.show_progress = false;
-            let path = std::env::temp_dir().join(format!("usm-bench-{}.mcap", std::process::id()));
-            let s = crate::sim::run(&model, &options, &path).map_err(CliError::Runtime)?;
-            let _ = std::fs::remove_file(&path);
-            let peak_kb = std::fs::read_to_string("/proc/self/status")
-                .ok()
-                .and_then(|t| {
-                    t.lines()
-                        .find(|l| l.starts_with("VmHWM"))
-                        .map(|l| l.split_whitespace().nth(1).unwrap_or("0").to_string())
-                })
-                .and_then(|v| v.parse::<f64>().ok())
-                .unwrap_or(f64::NAN);
             println!(
-                "usm bench: usr60-dragging, n_waves = {}, N = {}, {} layer points, law {law}",
-                model.geometry.n_waves, model.stator_basis.harmonics, options.layer_points
+                "usm bench: usr60-dragging, n_waves = {}, N = {}, {} layer points, law {law}, {:.3} ms",
+                model.geometry.n_waves,
+                model.stator_basis.harmonics,
+                crate::sim::RunOptions::from_model(&model).layer_points,
+                duration_s * 1e3
             );
-            println!("  motor time            {:10.3} ms", s.simulated_s * 1e3);
-            println!("  wall time             {:10.3} s", s.wall_s);
+            let reference_run = match reference {
+                Some(r) => {
+                    let run = bench::run_one(law_name, r, duration_s).map_err(CliError::Runtime)?;
+                    print!("{}", bench::describe(&run));
+                    Some(run)
+                }
+                None => None,
+            };
+            let run = bench::run_one(law_name, scheme, duration_s).map_err(CliError::Runtime)?;
+            print!("{}", bench::describe(&run));
+            if let Some(reference_run) = &reference_run {
+                print!("{}", bench::compare(reference_run, &run));
+            }
+            let peak = bench::peak_memory_mb();
             println!(
-                "  motor ms per wall s   {:10.4}",
-                s.simulated_s * 1e3 / s.wall_s
-            );
-            println!(
-                "  rhs evaluations / s   {:10.0}",
-                s.rhs_evaluations as f64 / s.wall_s
-            );
-            println!(
-                "  steps                 {:10} accepted, {} rejected",
-                s.accepted_steps, s.rejected_steps
-            );
-            println!("  topology events       {:10}", s.topology_events);
-            println!("  point switch events   {:10}", s.point_switch_events);
-            println!("  peak memory           {:10.1} MB", peak_kb / 1024.0);
-            let l = s.step_limiters;
-            let pct = |c: u64| 100.0 * c as f64 / l.total().max(1) as f64;
-            println!(
-                "  step set by           {:5.1} % layer shear, {:.1} % energy accumulators, {:.1} % structure, {:.1} % rotor rigid motion (share of trial steps whose largest weighted error lay there)",
-                pct(l.layer_shear),
-                pct(l.energy),
-                pct(l.structure),
-                pct(l.rotor_rigid)
+                "peak memory {:.1} MB (target: below {} MB for a 100 ms run)",
+                peak,
+                bench::TARGET_PEAK_MB
             );
             Ok(())
         }

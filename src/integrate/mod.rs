@@ -52,6 +52,23 @@ pub trait OdeSystem {
     /// dy/dt at (t, y). Called millions of times: must not allocate.
     fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]);
 
+    /// Components that the additive (IMEX) methods treat implicitly. Each
+    /// must depend on itself only through a scalar relation that the system
+    /// solves in [`OdeSystem::rhs_implicit`] (diagonal implicitness); the
+    /// explicit methods ignore this. None by default.
+    fn implicit_components(&self) -> std::ops::Range<usize> {
+        0..0
+    }
+
+    /// Derivative at a diagonally implicit stage: the implicit components
+    /// of `y` hold the explicit part `K_i` of their stage values, the other
+    /// components are stage values. The system solves `Y_i = K_i + gamma_h
+    /// f_i(Y)` for the implicit ones and returns `f(Y)`. With `gamma_h = 0`,
+    /// or without implicit components, this is [`OdeSystem::rhs`].
+    fn rhs_implicit(&mut self, t: f64, y: &[f64], _gamma_h: f64, dydt: &mut [f64]) {
+        self.rhs(t, y, dydt);
+    }
+
     /// Number of event functions (constant during one `integrate` call).
     fn event_count(&self) -> usize {
         0
@@ -166,15 +183,25 @@ impl Observer for () {}
 /// Runge-Kutta pair.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Method {
-    /// Bogacki-Shampine 3(2), cubic Hermite dense output, 3 rhs evaluations
-    /// per step (FSAL).
-    Bs3,
     /// Dormand-Prince 5(4), 4th-order dense output, 6 rhs evaluations per step.
     #[default]
     Dopri5,
     /// Dormand-Prince 8(5,3), 7th-order dense output, 12 rhs evaluations per
     /// step plus 3 when the dense output is needed.
     Dop853,
+    /// Additive (IMEX) Kennedy-Carpenter ARK5(4)8L[2]SA: explicit for every
+    /// component but [`OdeSystem::implicit_components`], which take the
+    /// L-stable ESDIRK part (diagonally implicit, solved by the system);
+    /// 8 stages (7 rhs per step plus the derivative at the new point),
+    /// cubic Hermite dense output.
+    Ark548,
+}
+
+impl Method {
+    /// Whether the method is additive (IMEX).
+    pub fn is_additive(self) -> bool {
+        matches!(self, Method::Ark548)
+    }
 }
 
 /// Scalar or per-component tolerance.
@@ -236,7 +263,7 @@ impl Settings {
     /// Hairer's controller constants for the chosen method.
     pub fn new(method: Method) -> Self {
         let (min_factor, max_factor, beta) = match method {
-            Method::Bs3 => (0.2, 5.0, 0.08),
+            Method::Ark548 => (0.2, 10.0, 0.04),
             Method::Dopri5 => (0.2, 10.0, 0.04),
             Method::Dop853 => (1.0 / 3.0, 6.0, 0.0),
         };
@@ -729,7 +756,7 @@ impl Integrator {
         let expo1 = 1.0 / rk::error_exponent_order(method)
             - self.settings.beta
                 * match method {
-                    Method::Bs3 | Method::Dopri5 => 0.75,
+                    Method::Dopri5 | Method::Ark548 => 0.75,
                     Method::Dop853 => 0.2,
                 };
         let (safety, min_factor, max_factor, beta) = (
@@ -878,8 +905,9 @@ impl Integrator {
                 h = h_step / (1.0 / min_factor).min(fac11 / safety);
                 continue;
             }
-            if method == Method::Dop853
-                && !rk::finish_dop853(
+            if rk::evaluates_fsal_after_accept(method)
+                && !rk::finish_fsal(
+                    method,
                     system,
                     t_new,
                     &self.y_new,

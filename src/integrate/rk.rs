@@ -2,7 +2,7 @@
 //! dense-output coefficients and their evaluation. Everything works on
 //! caller-owned flat buffers so nothing allocates.
 
-use super::tableau::{bs3, dop853, dp5};
+use super::tableau::{ark548, dop853, dp5, AdditiveTableau};
 use super::{Method, OdeSystem};
 
 /// Result of one trial step.
@@ -18,7 +18,8 @@ pub(crate) enum Trial {
 /// Stage buffers needed by a method (in units of the state dimension).
 pub(crate) fn stage_count(method: Method) -> usize {
     match method {
-        Method::Bs3 => bs3::STAGES,
+        // The stages plus the derivative at the new point.
+        Method::Ark548 => additive(method).c.len() + 1,
         Method::Dopri5 => dp5::STAGES,
         Method::Dop853 => dop853::TOTAL_STAGES,
     }
@@ -27,7 +28,7 @@ pub(crate) fn stage_count(method: Method) -> usize {
 /// Coefficient vectors of the dense-output polynomial.
 pub(crate) fn dense_coefficient_count(method: Method) -> usize {
     match method {
-        Method::Bs3 => 4,
+        Method::Ark548 => 4,
         Method::Dopri5 => 5,
         Method::Dop853 => 8,
     }
@@ -36,7 +37,7 @@ pub(crate) fn dense_coefficient_count(method: Method) -> usize {
 /// Order used in the initial step guess and the step-size exponent.
 pub(crate) fn error_exponent_order(method: Method) -> f64 {
     match method {
-        Method::Bs3 => 3.0,
+        Method::Ark548 => 5.0,
         Method::Dopri5 => 5.0,
         Method::Dop853 => 8.0,
     }
@@ -45,10 +46,22 @@ pub(crate) fn error_exponent_order(method: Method) -> f64 {
 /// Index of the stage that holds f(t + h, y_new) after an accepted step.
 pub(crate) fn fsal_stage(method: Method) -> usize {
     match method {
-        Method::Bs3 => 3,
+        Method::Ark548 => additive(method).c.len(),
         Method::Dopri5 => 6,
         Method::Dop853 => 12,
     }
+}
+
+/// The tableau of an additive method.
+fn additive(_method: Method) -> &'static AdditiveTableau {
+    &ark548::TABLEAU
+}
+
+/// Whether the derivative at the accepted point is a separate evaluation
+/// (it is not a stage of the step: DOP853, and the additive methods, whose
+/// explicit part is not FSAL).
+pub(crate) fn evaluates_fsal_after_accept(method: Method) -> bool {
+    matches!(method, Method::Dop853 | Method::Ark548)
 }
 
 #[inline]
@@ -131,22 +144,85 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
 ) -> Trial {
     let n = y.len();
     match method {
-        Method::Bs3 | Method::Dopri5 => {
-            // Explicit FSAL pairs: the last stage is f at the solution.
-            let (a, c, e): (&[&[f64]], &[f64], &[f64]) = match method {
-                Method::Bs3 => (&bs3::A, &bs3::C, &bs3::E),
-                _ => (&dp5::A, &dp5::C, &dp5::E),
-            };
-            let last = a.len() - 1;
-            run_stages(system, a, c, 1..last, t, h, y, k, y_stage, rhs_evaluations);
-            combine(y, h, a[last], k, n, y_new);
+        Method::Dopri5 => {
+            run_stages(
+                system,
+                &dp5::A,
+                &dp5::C,
+                1..6,
+                t,
+                h,
+                y,
+                k,
+                y_stage,
+                rhs_evaluations,
+            );
+            combine(y, h, dp5::A[6], k, n, y_new);
             if first_non_finite(y_new).is_some() {
-                return non_finite_cause(&k[..last * n]);
+                return non_finite_cause(&k[..6 * n]);
             }
-            system.rhs(t + h, y_new, &mut k[last * n..(last + 1) * n]);
+            system.rhs(t + h, y_new, &mut k[6 * n..7 * n]);
             *rhs_evaluations += 1;
             let error = &mut *scratch;
-            weighted_stage_sum(e, k, n, error);
+            weighted_stage_sum(&dp5::E, k, n, error);
+            let mut sum = 0.0;
+            let mut dominant = (0, 0.0);
+            for i in 0..n {
+                let ratio = h * error[i] / scale(atol, rtol, i, y[i], y_new[i]);
+                sum += ratio * ratio;
+                if ratio.abs() > dominant.1 {
+                    dominant = (i, ratio.abs());
+                }
+            }
+            let err = (sum / n as f64).sqrt();
+            if err.is_finite() {
+                Trial::Finite(err, dominant.0)
+            } else {
+                Trial::NonFiniteDerivative
+            }
+        }
+        Method::Ark548 => {
+            let tab = additive(method);
+            let implicit = system.implicit_components();
+            let stages = tab.c.len();
+            for s in 1..stages {
+                // Explicit weights for the explicit components, the ESDIRK
+                // row below its diagonal for the implicit ones (the system
+                // adds the diagonal term itself).
+                combine(y, h, tab.explicit[s], k, n, y_stage);
+                let row = &tab.implicit[s][..s];
+                for i in implicit.clone() {
+                    let mut acc = y[i];
+                    for (j, &a) in row.iter().enumerate() {
+                        if a != 0.0 {
+                            acc += h * a * k[j * n + i];
+                        }
+                    }
+                    y_stage[i] = acc;
+                }
+                let gamma_h = h * tab.implicit[s][s];
+                system.rhs_implicit(
+                    t + tab.c[s] * h,
+                    y_stage,
+                    gamma_h,
+                    &mut k[s * n..(s + 1) * n],
+                );
+                *rhs_evaluations += 1;
+            }
+            combine(y, h, tab.b, k, n, y_new);
+            if first_non_finite(y_new).is_some() {
+                return non_finite_cause(&k[..stages * n]);
+            }
+            let error = &mut *scratch;
+            error.fill(0.0);
+            for j in 0..stages {
+                let w = tab.b[j] - tab.b_hat[j];
+                if w != 0.0 {
+                    for (e, &kv) in error.iter_mut().zip(stage(k, j, n)) {
+                        *e += w * kv;
+                    }
+                }
+            }
             let mut sum = 0.0;
             let mut dominant = (0, 0.0);
             for i in 0..n {
@@ -227,8 +303,10 @@ fn non_finite_cause(stages: &[f64]) -> Trial {
     }
 }
 
-/// DOP853 FSAL evaluation after acceptance; returns false if it is not finite.
-pub(crate) fn finish_dop853<S: OdeSystem + ?Sized>(
+/// The derivative at the accepted point, for the methods where it is not a
+/// stage ([`evaluates_fsal_after_accept`]); returns false if it is not finite.
+pub(crate) fn finish_fsal<S: OdeSystem + ?Sized>(
+    method: Method,
     system: &mut S,
     t_new: f64,
     y_new: &[f64],
@@ -236,7 +314,8 @@ pub(crate) fn finish_dop853<S: OdeSystem + ?Sized>(
     rhs_evaluations: &mut u64,
 ) -> bool {
     let n = y_new.len();
-    let fsal = &mut k[12 * n..13 * n];
+    let j = fsal_stage(method);
+    let fsal = &mut k[j * n..(j + 1) * n];
     system.rhs(t_new, y_new, fsal);
     *rhs_evaluations += 1;
     first_non_finite(fsal).is_none()
@@ -275,7 +354,7 @@ pub(crate) fn prepare_dense<S: OdeSystem + ?Sized>(
         }
     }
     match method {
-        Method::Bs3 => {}
+        Method::Ark548 => {}
         Method::Dopri5 => {
             let r4 = &mut dense[4 * n..5 * n];
             weighted_stage_sum(&dp5::D, k, n, r4);
@@ -310,7 +389,7 @@ pub(crate) fn eval_dense(method: Method, dense: &[f64], n: usize, theta: f64, ou
     let (r0, r1, r2, r3) = (r(0), r(1), r(2), r(3));
     let out = &mut out[..n];
     match method {
-        Method::Bs3 => {
+        Method::Ark548 => {
             for i in 0..n {
                 out[i] = r0[i] + theta * (r1[i] + theta1 * (r2[i] + theta * r3[i]));
             }

@@ -1,25 +1,10 @@
-//! Butcher tableaux of Bogacki-Shampine 3(2), Dormand-Prince 5(4) and DOP853 (Hairer, Norsett & Wanner,
-//! "Solving Ordinary Differential Equations I", codes DOPRI5 and DOP853).
+//! Butcher tableaux of Dormand-Prince 5(4) and DOP853 (Hairer, Norsett & Wanner,
+//! "Solving Ordinary Differential Equations I", codes DOPRI5 and DOP853), and
+//! the additive (IMEX) pair ARK5(4)8L[2]SA of Kennedy & Carpenter.
 //!
 //! Rows of `A` are stored without trailing zeros; row `s` has `s` entries and
 //! gives stage `s + 1` (0-based stage `s`).
 #![allow(clippy::excessive_precision, clippy::unreadable_literal)]
-
-/// Bogacki-Shampine 3(2) (Bogacki & Shampine 1989, Appl. Math. Lett. 2:321):
-/// 4 stages, the 4th is the FSAL derivative at the new point; dense output
-/// is the cubic Hermite interpolant of the step's end values and slopes.
-pub(crate) mod bs3 {
-    pub const STAGES: usize = 4;
-    pub const C: [f64; 4] = [0.0, 0.5, 0.75, 1.0];
-    pub const A: [&[f64]; 4] = [&[], &[0.5], &[0.0, 0.75], &[2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0]];
-    /// b - b_hat with b_hat = (7/24, 1/4, 1/3, 1/8).
-    pub const E: [f64; 4] = [
-        2.0 / 9.0 - 7.0 / 24.0,
-        1.0 / 3.0 - 1.0 / 4.0,
-        4.0 / 9.0 - 1.0 / 3.0,
-        -1.0 / 8.0,
-    ];
-}
 
 /// Dormand-Prince 5(4): 7 stages, the 7th is the FSAL derivative at the new point.
 pub(crate) mod dp5 {
@@ -385,4 +370,140 @@ mod tests {
         let bhh_sum: f64 = dop853::BHH.iter().sum();
         assert!((bhh_sum - 1.0).abs() < 1e-13);
     }
+}
+
+/// An additive Runge-Kutta pair (IMEX): an explicit tableau and an ESDIRK
+/// tableau with the same nodes and weights, so that both parts share the
+/// solution and the error estimate.
+pub(crate) struct AdditiveTableau {
+    pub c: &'static [f64],
+    /// Row `s` has `s` entries.
+    pub explicit: &'static [&'static [f64]],
+    /// Row `s` has `s + 1` entries, the last on the diagonal (row 0: none).
+    pub implicit: &'static [&'static [f64]],
+    pub b: &'static [f64],
+    /// Embedded (lower-order) weights.
+    pub b_hat: &'static [f64],
+}
+
+/// ARK5(4)8L[2]SA of Kennedy & Carpenter (2003), "Additive Runge-Kutta
+/// schemes for convection-diffusion-reaction equations", Appl. Numer. Math.
+/// 44:139, Tables of the ERK and ESDIRK parts (as tabulated in SUNDIALS
+/// ARKODE, `ARKODE_ARK548L2SA_*_8_4_5`). The ESDIRK part is L-stable and
+/// stiffly accurate (its last row is `b`), `gamma = 41/200`.
+pub(crate) mod ark548 {
+    use super::AdditiveTableau;
+    const G: f64 = 41.0 / 200.0;
+    const B: [f64; 8] = [
+        -872700587467.0 / 9133579230613.0,
+        0.0,
+        0.0,
+        22348218063261.0 / 9555858737531.0,
+        -1143369518992.0 / 8141816002931.0,
+        -39379526789629.0 / 19018526304540.0,
+        32727382324388.0 / 42900044865799.0,
+        41.0 / 200.0,
+    ];
+    pub const TABLEAU: AdditiveTableau = AdditiveTableau {
+        c: &[
+            0.0,
+            41.0 / 100.0,
+            2935347310677.0 / 11292855782101.0,
+            1426016391358.0 / 7196633302097.0,
+            92.0 / 100.0,
+            24.0 / 100.0,
+            3.0 / 5.0,
+            1.0,
+        ],
+        explicit: &[
+            &[],
+            &[41.0 / 100.0],
+            &[
+                367902744464.0 / 2072280473677.0,
+                677623207551.0 / 8224143866563.0,
+            ],
+            &[
+                1268023523408.0 / 10340822734521.0,
+                0.0,
+                1029933939417.0 / 13636558850479.0,
+            ],
+            &[
+                14463281900351.0 / 6315353703477.0,
+                0.0,
+                66114435211212.0 / 5879490589093.0,
+                -54053170152839.0 / 4284798021562.0,
+            ],
+            &[
+                14090043504691.0 / 34967701212078.0,
+                0.0,
+                15191511035443.0 / 11219624916014.0,
+                -18461159152457.0 / 12425892160975.0,
+                -281667163811.0 / 9011619295870.0,
+            ],
+            &[
+                19230459214898.0 / 13134317526959.0,
+                0.0,
+                21275331358303.0 / 2942455364971.0,
+                -38145345988419.0 / 4862620318723.0,
+                -1.0 / 8.0,
+                -1.0 / 8.0,
+            ],
+            &[
+                -19977161125411.0 / 11928030595625.0,
+                0.0,
+                -40795976796054.0 / 6384907823539.0,
+                177454434618887.0 / 12078138498510.0,
+                782672205425.0 / 8267701900261.0,
+                -69563011059811.0 / 9646580694205.0,
+                7356628210526.0 / 4942186776405.0,
+            ],
+        ],
+        implicit: &[
+            &[],
+            &[41.0 / 200.0, G],
+            &[41.0 / 400.0, -567603406766.0 / 11931857230679.0, G],
+            &[
+                683785636431.0 / 9252920307686.0,
+                0.0,
+                -110385047103.0 / 1367015193373.0,
+                G,
+            ],
+            &[
+                3016520224154.0 / 10081342136671.0,
+                0.0,
+                30586259806659.0 / 12414158314087.0,
+                -22760509404356.0 / 11113319521817.0,
+                G,
+            ],
+            &[
+                218866479029.0 / 1489978393911.0,
+                0.0,
+                638256894668.0 / 5436446318841.0,
+                -1179710474555.0 / 5321154724896.0,
+                -60928119172.0 / 8023461067671.0,
+                G,
+            ],
+            &[
+                1020004230633.0 / 5715676835656.0,
+                0.0,
+                25762820946817.0 / 25263940353407.0,
+                -2161375909145.0 / 9755907335909.0,
+                -211217309593.0 / 5846859502534.0,
+                -4269925059573.0 / 7827059040749.0,
+                G,
+            ],
+            &B,
+        ],
+        b: &B,
+        b_hat: &[
+            -975461918565.0 / 9796059967033.0,
+            0.0,
+            0.0,
+            78070527104295.0 / 32432590147079.0,
+            -548382580838.0 / 3424219808633.0,
+            -33438840321285.0 / 15594753105479.0,
+            3629800801594.0 / 4656183773603.0,
+            4035322873751.0 / 18575991585200.0,
+        ],
+    };
 }

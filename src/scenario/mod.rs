@@ -232,9 +232,15 @@ pub struct SimulationSection {
     pub duration_s: f64,
     pub relative_tolerance: f64,
     pub absolute_tolerance: f64,
-    /// Runge-Kutta pair: "dop853" (8th order), "dopri5" (5th order) or
-    /// "bs3" (Bogacki-Shampine, 3rd order).
-    pub method: IntegrationMethod,
+    /// Time-stepping scheme (`docs/speed.md` has the measurements):
+    /// "dopri5" (Dormand-Prince 5(4), every state explicit: the default),
+    /// "dop853" (8th order, the scheme of usm 0.1-0.3, kept for comparison)
+    /// or "ark548" (additive Kennedy-Carpenter 5(4): the structure explicit,
+    /// each layer point's shear diagonally implicit; for stiff layers,
+    /// relaxation times well below the step). `method` is accepted as an
+    /// older name of the key.
+    #[serde(alias = "method")]
+    pub scheme: IntegrationMethod,
     /// Bound on the energy balance residual relative to the energy supplied:
     /// past it the summary warns, `run_status` records when, and
     /// `usm run --strict` stops the run there.
@@ -251,14 +257,14 @@ pub struct SimulationSection {
 /// 0.1 ms of motor time per wall second, 1e7 periods of 41 kHz take 70 hours).
 pub const MAX_PERIODS: f64 = 1e7;
 
-/// `simulation.method`.
+/// `simulation.scheme`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum IntegrationMethod {
     #[default]
-    Dop853,
     Dopri5,
-    Bs3,
+    Dop853,
+    Ark548,
 }
 
 impl Default for SimulationSection {
@@ -267,7 +273,7 @@ impl Default for SimulationSection {
             duration_s: 5.0e-3,
             relative_tolerance: 1.0e-7,
             absolute_tolerance: 1.0e-13,
-            method: IntegrationMethod::Dop853,
+            scheme: IntegrationMethod::Dopri5,
             balance_tolerance: 1.0e-6,
             max_wall_s: None,
             max_steps: None,

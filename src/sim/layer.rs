@@ -692,6 +692,25 @@ impl LayerModel {
         modes: &[f64],
         ws: &mut LayerWorkspace,
     ) {
+        self.evaluate_stage(f, shear, modes, 0.0, ws);
+    }
+
+    /// [`LayerModel::evaluate_with_modes`] at a diagonally implicit stage of
+    /// an IMEX method: `shear` holds the explicit part `K_i` of each point's
+    /// stage value, and the point's stage value `u_i = K_i + gamma_h r_i`
+    /// is solved with its rate `r_i`. Every law's relation in `u` and `r`
+    /// keeps its form with `(u, theta)` replaced by `(K, theta + gamma_h)`,
+    /// since `k_T (u + theta r) = k_T (K + (theta + gamma_h) r)`: the stage
+    /// solve costs what an explicit evaluation does. `gamma_h = 0` is the
+    /// explicit evaluation.
+    pub fn evaluate_stage(
+        &self,
+        f: &Fields,
+        shear: &[f64],
+        modes: &[f64],
+        gamma_h: f64,
+        ws: &mut LayerWorkspace,
+    ) {
         self.find_zones(f, ws);
         let ns = f.stator_q.len();
         let nr = f.rotor_q.len();
@@ -823,6 +842,7 @@ impl LayerModel {
         ws.stick_points = 0;
         let kt = self.shear_stiffness_n_m3;
         let theta = self.relaxation_time_s;
+        let theta_eff = theta + gamma_h;
         let (a_s, b_r) = (self.stator_offset_m, self.rotor_offset_m);
         // Fields at the points by the point table, after rotating the
         // coefficients by the rotor position.
@@ -847,9 +867,9 @@ impl LayerModel {
             } else {
                 (0.0, 0.0)
             };
-            ws.point_stick_stress_pa[i] = kt * (u + theta * v0);
+            ws.point_stick_stress_pa[i] = kt * (u + theta_eff * v0);
             if !in_contact {
-                let rate = -u / theta;
+                let rate = -u / theta_eff;
                 ws.point_rate_m_s[i] = rate;
                 ws.point_stress_pa[i] = 0.0;
                 ws.point_slip_m_s[i] = if switched { v0 - rate } else { 0.0 };
@@ -866,10 +886,10 @@ impl LayerModel {
                         (ws.point_stick_stress_pa[i], v0, true)
                     } else {
                         let tau = mode.signum() * mu_kinetic * p;
-                        (tau, (tau / kt - u) / theta, false)
+                        (tau, (tau / kt - u) / theta_eff, false)
                     }
                 }
-                _ => self.point_friction(u, p, v0, ws.point_rate_m_s[i]),
+                _ => self.point_friction(u, p, v0, ws.point_rate_m_s[i], theta_eff),
             };
             if stick {
                 ws.stick_points += 1;
@@ -908,11 +928,12 @@ impl LayerModel {
         }
     }
 
-    /// `(tau, du/dt, sticking)` of a point in contact with pressure `p > 0`.
+    /// `(tau, du/dt, sticking)` of a point in contact with pressure `p > 0`;
+    /// `theta` is the relaxation time, or `theta + gamma_h` at an implicit
+    /// stage with `u` the stage value's explicit part.
     #[inline]
-    fn point_friction(&self, u: f64, p: f64, v0: f64, guess: f64) -> (f64, f64, bool) {
+    fn point_friction(&self, u: f64, p: f64, v0: f64, guess: f64, theta: f64) -> (f64, f64, bool) {
         let kt = self.shear_stiffness_n_m3;
-        let theta = self.relaxation_time_s;
         match self.friction {
             TransientFriction::Coulomb { mu } => {
                 let tau_stick = kt * (u + theta * v0);

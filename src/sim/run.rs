@@ -169,10 +169,10 @@ impl RunOptions {
             samples_per_period: s.output.samples_per_period,
             layer_points: 64 * model.geometry.n_waves,
             rtol: s.simulation.relative_tolerance,
-            method: match s.simulation.method {
+            method: match s.simulation.scheme {
                 crate::scenario::IntegrationMethod::Dop853 => Method::Dop853,
                 crate::scenario::IntegrationMethod::Dopri5 => Method::Dopri5,
-                crate::scenario::IntegrationMethod::Bs3 => Method::Bs3,
+                crate::scenario::IntegrationMethod::Ark548 => Method::Ark548,
             },
             show_progress: true,
             strict: false,
@@ -673,7 +673,10 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     }
     atol[layout.c()] = 1e-9;
     atol[layout.cd()] = 1e-7;
-    let shear_atol: f64 = std::env::var("USM_SHEAR_ATOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13);
+    let shear_atol: f64 = std::env::var("USM_SHEAR_ATOL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1e-13);
     for i in layout.shear() {
         atol[i] = shear_atol;
     }

@@ -486,13 +486,26 @@ impl<'m> MotorSystem<'m> {
 
     /// Full right-hand side; also leaves the contact results in `self.ws`.
     pub fn evaluate(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> Diagnostics {
+        self.evaluate_stage(t, y, 0.0, dydt)
+    }
+
+    /// [`MotorSystem::evaluate`] at a diagonally implicit stage: the shear
+    /// components of `y` hold the explicit part of their stage values (see
+    /// [`LayerModel::evaluate_stage`]).
+    pub fn evaluate_stage(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        gamma_h: f64,
+        dydt: &mut [f64],
+    ) -> Diagnostics {
         let l = self.layout;
         let model = self.model;
         let volts = self.excitation.at(t);
         let cd = self.rotor_speed(t, y);
         let f = self.fields(y, cd);
         self.layer
-            .evaluate_with_modes(&f, &y[l.shear()], &y[l.modes()], &mut self.ws);
+            .evaluate_stage(&f, &y[l.shear()], &y[l.modes()], gamma_h, &mut self.ws);
 
         // Stator: M a = f_A V_A + f_B V_B + (Q - Q0) - D v - K q.
         let ms = &model.stator_matrices;
@@ -724,6 +737,16 @@ impl OdeSystem for MotorSystem<'_> {
 
     fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) {
         self.evaluate(t, y, dydt);
+    }
+
+    /// The layer points' shear: each depends on itself only through its
+    /// friction law (its relaxation `1/theta` is the stiff part).
+    fn implicit_components(&self) -> std::ops::Range<usize> {
+        self.layout.shear()
+    }
+
+    fn rhs_implicit(&mut self, t: f64, y: &[f64], gamma_h: f64, dydt: &mut [f64]) {
+        self.evaluate_stage(t, y, gamma_h, dydt);
     }
 
     fn has_signature(&self) -> bool {

@@ -1,0 +1,212 @@
+//! `usm bench`: throughput of the transient on the dragging quadrant, one
+//! scheme or two compared in one process.
+
+use crate::model::Model;
+use crate::scenario::{FrictionLawName, IntegrationMethod, Scenario};
+use crate::sim::RunSummary;
+
+/// Issue #8's targets (motor ms per wall second, both laws; ratio to the
+/// scheme of usm 0.1-0.3; peak memory).
+pub const TARGET_MS_PER_S: f64 = 2.0;
+pub const TARGET_RATIO: f64 = 50.0;
+pub const TARGET_PEAK_MB: f64 = 100.0;
+
+/// What one benchmark run measured.
+pub struct BenchRun {
+    pub scheme: IntegrationMethod,
+    pub summary: RunSummary,
+    /// Means over the last 20 % of the window, from the recorded file.
+    pub mean_torque_nm: f64,
+    pub mean_operating_amplitude_m: f64,
+    pub mean_current_amplitude_a: f64,
+}
+
+impl BenchRun {
+    pub fn ms_per_wall_s(&self) -> f64 {
+        self.summary.simulated_s * 1e3 / self.summary.wall_s
+    }
+}
+
+pub fn scheme_name(s: IntegrationMethod) -> &'static str {
+    match s {
+        IntegrationMethod::Dopri5 => "dopri5",
+        IntegrationMethod::Dop853 => "dop853",
+        IntegrationMethod::Ark548 => "ark548",
+    }
+}
+
+pub fn parse_scheme(s: &str) -> Result<IntegrationMethod, String> {
+    match s {
+        "dopri5" => Ok(IntegrationMethod::Dopri5),
+        "dop853" => Ok(IntegrationMethod::Dop853),
+        "ark548" => Ok(IntegrationMethod::Ark548),
+        other => Err(format!(
+            "--scheme = {other}: must be dopri5, dop853 or ark548"
+        )),
+    }
+}
+
+pub fn parse_law(s: &str) -> Result<FrictionLawName, String> {
+    match s {
+        "smoothed" => Ok(FrictionLawName::Smoothed),
+        "coulomb" => Ok(FrictionLawName::Coulomb),
+        "slip" => Ok(FrictionLawName::Slip),
+        other => Err(format!(
+            "--law = {other}: must be smoothed, coulomb or slip"
+        )),
+    }
+}
+
+/// The benchmark scenario: the built-in `usr60-dragging` with the law.
+pub fn scenario(law: FrictionLawName) -> Result<Scenario, String> {
+    let mut sc = Scenario::from_toml_str(
+        include_str!("../../scenarios/usr60-dragging.toml"),
+        "built-in usr60-dragging",
+    )
+    .map_err(|e| e.to_string())?;
+    sc.friction.law = law;
+    Ok(sc)
+}
+
+/// Runs the benchmark scenario with one scheme and reads back the window means.
+pub fn run_one(
+    law: FrictionLawName,
+    scheme: IntegrationMethod,
+    duration_s: f64,
+) -> Result<BenchRun, String> {
+    let mut sc = scenario(law)?;
+    sc.simulation.scheme = scheme;
+    let model = Model::build(&sc).map_err(|e| e.to_string())?;
+    let mut options = crate::sim::RunOptions::from_model(&model);
+    options.duration_s = duration_s;
+    options.show_progress = false;
+    let path = std::env::temp_dir().join(format!(
+        "usm-bench-{}-{}.mcap",
+        std::process::id(),
+        scheme_name(scheme)
+    ));
+    let summary = crate::sim::run(&model, &options, &path)?;
+    let window = crate::analysis::AnalysisOptions {
+        from_s: Some(0.8 * duration_s),
+        ..Default::default()
+    };
+    let report = crate::analysis::analyze(&path, &window);
+    let _ = std::fs::remove_file(&path);
+    let report = report?;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let current = mean(
+        &report
+            .electrodes
+            .iter()
+            .map(|e| e.current_amplitude_a)
+            .collect::<Vec<_>>(),
+    );
+    Ok(BenchRun {
+        scheme,
+        mean_torque_nm: report.mean_torque_nm,
+        mean_operating_amplitude_m: mean(&report.envelope_m),
+        mean_current_amplitude_a: current,
+        summary,
+    })
+}
+
+/// Peak resident memory of this process (MB), from /proc.
+pub fn peak_memory_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("VmHWM"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The per-run block of the report.
+pub fn describe(r: &BenchRun) -> String {
+    let s = &r.summary;
+    let l = s.step_limiters;
+    let pct = |c: u64| 100.0 * c as f64 / l.total().max(1) as f64;
+    let mut out = String::new();
+    out += &format!("scheme {}\n", scheme_name(r.scheme));
+    out += &format!("  motor time            {:10.3} ms\n", s.simulated_s * 1e3);
+    out += &format!("  wall time             {:10.3} s\n", s.wall_s);
+    out += &format!("  motor ms per wall s   {:10.4}\n", r.ms_per_wall_s());
+    out += &format!(
+        "  rhs evaluations / s   {:10.0}   ({:.1} us each)\n",
+        s.rhs_evaluations as f64 / s.wall_s,
+        1e6 * s.wall_s / s.rhs_evaluations.max(1) as f64
+    );
+    out += &format!(
+        "  steps                 {:10} accepted, {} rejected, {} rhs evaluations\n",
+        s.accepted_steps, s.rejected_steps, s.rhs_evaluations
+    );
+    out += &format!("  topology events       {:10}\n", s.topology_events);
+    out += &format!("  point switch events   {:10}\n", s.point_switch_events);
+    out += &format!(
+        "  energy balance        {:10.2e} (worst sample {:.2e}) of the energy supplied\n",
+        s.energy_balance_residual, s.energy_balance_worst
+    );
+    out += &format!(
+        "  last 20 %: torque {:.6} N m, operating amplitude {:.6} um, current amplitude {:.6} mA\n",
+        r.mean_torque_nm,
+        r.mean_operating_amplitude_m * 1e6,
+        r.mean_current_amplitude_a * 1e3
+    );
+    out += &format!(
+        "  step set by           {:5.1} % layer shear, {:.1} % energy accumulators, {:.1} % structure, {:.1} % rotor rigid motion (share of trial steps whose largest weighted error lay there)\n",
+        pct(l.layer_shear),
+        pct(l.energy),
+        pct(l.structure),
+        pct(l.rotor_rigid)
+    );
+    out
+}
+
+/// Relative deviation of `b` from `a`.
+pub fn deviation(a: f64, b: f64) -> f64 {
+    (b - a).abs() / a.abs().max(f64::MIN_POSITIVE)
+}
+
+/// The comparison block: throughputs, ratio, deviations of the window
+/// means, and the targets of issue #8 met or missed.
+pub fn compare(reference: &BenchRun, candidate: &BenchRun) -> String {
+    let ratio = candidate.ms_per_wall_s() / reference.ms_per_wall_s();
+    let mut out = String::new();
+    out += &format!(
+        "compare {} (reference) with {}:\n",
+        scheme_name(reference.scheme),
+        scheme_name(candidate.scheme)
+    );
+    out += &format!(
+        "  throughput            {:.4} -> {:.4} motor ms per wall s, ratio {:.2}\n",
+        reference.ms_per_wall_s(),
+        candidate.ms_per_wall_s(),
+        ratio
+    );
+    out += &format!(
+        "  deviation, last 20 %: torque {:.2e}, operating amplitude {:.2e}, current amplitude {:.2e} (relative)\n",
+        deviation(reference.mean_torque_nm, candidate.mean_torque_nm),
+        deviation(
+            reference.mean_operating_amplitude_m,
+            candidate.mean_operating_amplitude_m
+        ),
+        deviation(
+            reference.mean_current_amplitude_a,
+            candidate.mean_current_amplitude_a
+        )
+    );
+    let verdict = |ok: bool| if ok { "met" } else { "MISSED" };
+    out += &format!(
+        "  target {TARGET_MS_PER_S} motor ms per wall s: {} ({:.4}, {:.1}x short)\n",
+        verdict(candidate.ms_per_wall_s() >= TARGET_MS_PER_S),
+        candidate.ms_per_wall_s(),
+        (TARGET_MS_PER_S / candidate.ms_per_wall_s()).max(1.0)
+    );
+    out += &format!(
+        "  target {TARGET_RATIO}x the reference: {} ({ratio:.2}x)\n",
+        verdict(ratio >= TARGET_RATIO)
+    );
+    out
+}

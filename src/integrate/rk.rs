@@ -471,21 +471,55 @@ pub(crate) fn initial_step<S: OdeSystem + ?Sized>(
 mod tests {
     use super::*;
 
-    /// Pendulum: smooth and nonlinear, so order conditions beyond the linear ones matter.
-    struct Pendulum;
+    /// Damped pendulum: smooth and nonlinear, so order conditions beyond the
+    /// linear ones matter. With `implicit`, the additive methods treat the
+    /// velocity implicitly (its damping `c` is then the implicit part).
+    struct Pendulum {
+        damping: f64,
+        implicit: bool,
+    }
+    const PENDULUM: Pendulum = Pendulum {
+        damping: 0.0,
+        implicit: false,
+    };
     impl OdeSystem for Pendulum {
         fn dim(&self) -> usize {
             2
         }
         fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) {
             dydt[0] = y[1];
-            dydt[1] = -y[0].sin();
+            dydt[1] = -y[0].sin() - self.damping * y[1];
+        }
+        fn implicit_components(&self) -> std::ops::Range<usize> {
+            if self.implicit {
+                1..2
+            } else {
+                0..0
+            }
+        }
+        fn rhs_implicit(&mut self, _t: f64, y: &[f64], gamma_h: f64, dydt: &mut [f64]) {
+            // v = K + gamma_h (-sin x - c v), solved for v.
+            let v = if self.implicit {
+                (y[1] - gamma_h * y[0].sin()) / (1.0 + gamma_h * self.damping)
+            } else {
+                y[1]
+            };
+            dydt[0] = v;
+            dydt[1] = -y[0].sin() - self.damping * v;
         }
     }
 
     /// Fixed-step integration over [0, 2]: state after every step and the
     /// dense output at every step midpoint.
     fn fixed_steps(method: Method, steps: usize) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
+        fixed_steps_of(PENDULUM, method, steps)
+    }
+
+    fn fixed_steps_of(
+        mut sys: Pendulum,
+        method: Method,
+        steps: usize,
+    ) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
         let n = 2;
         let mut k = vec![0.0; stage_count(method) * n];
         let mut y = [1.0, 0.0];
@@ -496,7 +530,6 @@ mod tests {
         let tol = [1.0; 2];
         let mut nfev = 0;
         let h = 2.0 / steps as f64;
-        let mut sys = Pendulum;
         sys.rhs(0.0, &y, &mut k[..n]);
         let mut ends = Vec::new();
         let mut mids = Vec::new();
@@ -517,8 +550,8 @@ mod tests {
                 &mut nfev,
             );
             assert!(matches!(trial, Trial::Finite(..)));
-            if method == Method::Dop853 {
-                assert!(finish_dop853(&mut sys, t + h, &y_new, &mut k, &mut nfev));
+            if evaluates_fsal_after_accept(method) {
+                assert!(finish_fsal(method, &mut sys, t + h, &y_new, &mut k, &mut nfev));
             }
             prepare_dense(
                 method,
@@ -561,6 +594,48 @@ mod tests {
     fn dopri5_is_fifth_order() {
         let order = convergence_order(Method::Dopri5, 8);
         assert!((order - 5.0).abs() < 0.3, "observed order {order}");
+    }
+
+    #[test]
+    fn ark548_is_fifth_order_explicit_and_additive() {
+        // Without implicit components the explicit part alone.
+        let order = convergence_order(Method::Ark548, 8);
+        assert!((order - 5.0).abs() < 0.3, "explicit part: observed order {order}");
+        // Velocity implicit, position explicit, damping in the implicit part:
+        // the additive order conditions of the pair (order 5) apply.
+        let damped = |implicit| Pendulum {
+            damping: 0.7,
+            implicit,
+        };
+        let (reference, _) = fixed_steps_of(damped(false), Method::Dop853, 2048);
+        let reference = reference.last().unwrap();
+        let error = |steps| {
+            let (y, _) = fixed_steps_of(damped(true), Method::Ark548, steps);
+            max_diff(y.last().unwrap(), reference)
+        };
+        let order = (error(8) / error(16)).log2();
+        assert!((order - 5.0).abs() < 0.3, "additive: observed order {order}");
+    }
+
+    /// Stiff implicit part: the velocity relaxes with `c = 1e8` while the
+    /// step is 0.25. The explicit pairs are unstable there (`h c` far beyond
+    /// their stability intervals); the L-stable implicit part follows the
+    /// slow manifold `v = -sin(x)/c`, so `x' = -sin(x)/c` to first order:
+    /// `tan(x/2) = tan(x0/2) exp(-t/c)`.
+    #[test]
+    fn ark548_implicit_part_is_l_stable() {
+        let c = 1e8;
+        let sys = Pendulum {
+            damping: c,
+            implicit: true,
+        };
+        let (ends, _) = fixed_steps_of(sys, Method::Ark548, 8);
+        let x = ends.last().unwrap()[0];
+        let exact = 2.0 * ((0.5f64).tan() * (-2.0 / c).exp()).atan();
+        // Relative size of the neglected terms: O(1/c^2) on the manifold.
+        assert!((x - exact).abs() < 1e-12, "x {x}, slow manifold {exact}");
+        let v = ends.last().unwrap()[1];
+        assert!((v + x.sin() / c).abs() < 1e-15, "v {v}, manifold {}", -x.sin() / c);
     }
 
     #[test]

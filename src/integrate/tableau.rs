@@ -361,6 +361,21 @@ mod tests {
     }
 
     #[test]
+    fn ark548_rows_sum_to_nodes_and_is_stiffly_accurate() {
+        let t = &ark548::TABLEAU;
+        check_row_sums(t.explicit, t.c, &[], 1e-12);
+        check_row_sums(t.implicit, t.c, &[], 1e-12);
+        let b_sum: f64 = t.b.iter().sum();
+        let b_hat_sum: f64 = t.b_hat.iter().sum();
+        assert!((b_sum - 1.0).abs() < 1e-13 && (b_hat_sum - 1.0).abs() < 1e-13);
+        assert_eq!(t.implicit.last().unwrap(), &t.b);
+        // Same diagonal on every implicit stage (one gamma).
+        for row in &t.implicit[1..] {
+            assert_eq!(*row.last().unwrap(), 41.0 / 200.0);
+        }
+    }
+
+    #[test]
     fn dop853_rows_sum_to_nodes() {
         check_row_sums(&dop853::A, &dop853::C, &[12], 1e-13);
         let b_sum: f64 = dop853::B.iter().sum();

@@ -661,7 +661,6 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     let period = 1.0 / model.scenario.excitation.frequency_hz;
     let dt_sample = period / options.samples_per_period as f64;
     let mut settings = Settings::new(options.method).with_sampling_interval(0.0, dt_sample);
-    settings.rtol = Tolerance::Scalar(options.rtol);
     let amp = 1e-6;
     let omega = 2.0 * std::f64::consts::PI * model.scenario.excitation.frequency_hz;
     let mut atol = vec![0.0; layout.dim()];
@@ -686,9 +685,16 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     }
     // Energies of the model strip are micro- to millijoules; the accumulators
     // must resolve the balance to 1e-6 of the input from the first period on.
+    // The error norm is the RMS over all components, so one component may
+    // carry sqrt(dim) times the tolerance unseen: the accumulators, which the
+    // balance checks, meet the tolerance on their own.
+    let dilution = (layout.dim() as f64).sqrt();
+    let mut rtol = vec![options.rtol; layout.dim()];
     for i in layout.energy() {
-        atol[i] = 1e-18;
+        atol[i] = 1e-18 / dilution;
+        rtol[i] = options.rtol / dilution;
     }
+    settings.rtol = Tolerance::PerComponent(rtol);
     settings.atol = Tolerance::PerComponent(atol);
     settings.h_max = period / 4.0;
     settings.samples_at_step_ends = true;

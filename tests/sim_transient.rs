@@ -477,6 +477,50 @@ fn switched_coulomb_agrees_with_the_continuous_clamp() {
 }
 
 /// For a pure forward travelling wave w_s = A cos(k x - Omega t) on the
+/// The bounded exit release (issue #12): the normal layer energy's rate,
+/// by central differences along the trajectory, equals the elastic power
+/// into the zones minus the energy carried out across the viscous exit
+/// edges at their speeds (Leibniz's rule over moving zones), to the
+/// difference's O((Omega dt)^2) error. A travelling wave of 2 um on the
+/// preloaded stack at 400 rpm: three zones, each with a viscous exit edge.
+#[test]
+fn exit_release_satisfies_leibniz_over_the_moving_zones() {
+    let mut sc = active_scenario(FrictionLawName::Smoothed);
+    sc.load.mode = LoadMode::Speed;
+    sc.load.speed_rpm = 400.0;
+    let model = Model::build(&sc).unwrap();
+    let (exc, load) = usm::sim::system::drive_from_scenario(&sc);
+    let mut sys = MotorSystem::new(&model, exc, load, 96).unwrap();
+    let l = sys.layout;
+    let n = model.geometry.n_waves;
+    let omega = 2.0 * std::f64::consts::PI * sc.excitation.frequency_hz;
+    let amp = 2e-6;
+    let mut y = sys.initial_state();
+    y[l.qs().start + usm::model::FourierBasis::cos_index(n)] = amp;
+    y[l.vs().start + usm::model::FourierBasis::sin_index(n)] = amp * omega;
+    let t = 1e-4;
+    let mut dydt = vec![0.0; l.dim()];
+    sys.evaluate(t, &y, &mut dydt);
+    let elastic = sys.ws.normal_elastic_power_w;
+    assert_eq!(sys.ws.zones.len(), n, "zones {:?}", sys.ws.zones);
+    let exit = sys.exit_flux_power(t, &y);
+    let dt = 1e-9;
+    let energy_at = |sys: &mut MotorSystem, sign: f64| {
+        let ys: Vec<f64> = y.iter().zip(&dydt).map(|(v, d)| v + sign * dt * d).collect();
+        sys.normal_layer_energy(t + sign * dt, &ys)
+    };
+    let rate = (energy_at(&mut sys, 1.0) - energy_at(&mut sys, -1.0)) / (2.0 * dt);
+    eprintln!("dE_n/dt {rate:.9e} W, elastic {elastic:.9e} W, exit {exit:.9e} W");
+    assert!(exit > 0.0, "exit release {exit}");
+    // Central difference on y + dt y' (not the exact path): O(dt^2 |y''|)
+    // in the state, (Omega dt)^2 = 7e-8 relative to the elastic swing.
+    assert!(
+        (rate - (elastic - exit)).abs() < 1e-5 * elastic.abs().max(exit.abs()),
+        "rate {rate} vs {}",
+        elastic - exit
+    );
+}
+
 /// stator and a rotor at rest, both speed bounds equal the crest speed of
 /// the stator surface a_s k A Omega (seed eq. 3.55), to rounding: the crest
 /// sits on the evaluation grid (t = 0, crest at x = 0).

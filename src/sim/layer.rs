@@ -195,6 +195,10 @@ pub struct LayerWorkspace {
     pub slip_power_w: f64,
     pub normal_viscous_power_w: f64,
     pub shear_viscous_power_w: f64,
+    /// Power into the normal layer's elastic part over the zones,
+    /// `integral s k_N eps R_N` (W): bounded, unlike the exit-edge flux (see
+    /// [`LayerModel::normal_stored_energy`]).
+    pub normal_elastic_power_w: f64,
     /// Cell-averaged pressure, stress and shear rate of every point.
     pub point_pressure_pa: Vec<f64>,
     pub point_stress_pa: Vec<f64>,
@@ -282,6 +286,7 @@ impl LayerModel {
             tangential_resultant_n: 0.0,
             slip_power_w: 0.0,
             normal_viscous_power_w: 0.0,
+            normal_elastic_power_w: 0.0,
             shear_viscous_power_w: 0.0,
             point_pressure_pa: vec![0.0; self.points],
             point_stress_pa: vec![0.0; self.points],
@@ -732,7 +737,8 @@ impl LayerModel {
             std::mem::take(&mut ws.stator_force),
             std::mem::take(&mut ws.rotor_force),
         );
-        let (mut rigid, mut normal, mut visc) = (0.0, 0.0, 0.0);
+        let (mut rigid, mut normal, mut visc, mut elastic) = (0.0, 0.0, 0.0, 0.0);
+        let kn = self.normal_stiffness_n_m3;
         self.for_each_node(ws, |x, w| {
             let n = self.normal_with_row(ws, cd, x, &mut rows);
             let wp = s * w * n.pressure;
@@ -745,6 +751,7 @@ impl LayerModel {
             rigid -= wp * n.eps_d1;
             normal += wp;
             visc += s * w * kn_theta * n.rate * n.rate;
+            elastic += s * w * kn * n.eps * n.rate;
         });
         ws.rows_s = rows;
         ws.stator_force = fs;
@@ -752,6 +759,7 @@ impl LayerModel {
         ws.rigid_force_n = rigid;
         ws.normal_resultant_n = normal;
         ws.normal_viscous_power_w = visc;
+        ws.normal_elastic_power_w = elastic;
 
         // Rotation by the rotor position, once per evaluation: point and
         // centre tables are in rotor coordinates.
@@ -1018,9 +1026,15 @@ impl LayerModel {
         power
     }
 
-    /// Layer elastic energy: normal over the exact zones, shear at the points (J).
-    /// Call after `find_zones` or `evaluate` on the same fields.
-    pub fn stored_energy(&self, f: &Fields, shear: &[f64], ws: &LayerWorkspace) -> f64 {
+    /// Normal elastic energy of the layer over the exact zones,
+    /// `E_n = integral s k_N eps^2 / 2` (J). By Leibniz over the moving zones,
+    /// `dE_n/dt = integral s k_N eps R_N - P_exit`, with `P_exit` the energy
+    /// carried out across viscous exit edges ([`LayerModel::exit_flux_power`]);
+    /// so the exit release is `integral s k_N eps R_N dt - (E_n - E_n0)`,
+    /// whose integrand is bounded where `P_exit` has its `1/sqrt` singularity
+    /// (an exit edge turning tangent, a gap opening inside a zone).
+    /// Call after `find_zones` on the same fields.
+    pub fn normal_stored_energy(&self, f: &Fields, ws: &LayerWorkspace) -> f64 {
         let s = self.width_m;
         let cd = f.rotor_speed_m_s;
         let mut e = 0.0;
@@ -1028,6 +1042,14 @@ impl LayerModel {
             let n = self.normal_at(ws, cd, x);
             e += 0.5 * s * w * self.normal_stiffness_n_m3 * n.eps * n.eps;
         });
+        e
+    }
+
+    /// Layer elastic energy: normal over the exact zones, shear at the points (J).
+    /// Call after `find_zones` or `evaluate` on the same fields.
+    pub fn stored_energy(&self, f: &Fields, shear: &[f64], ws: &LayerWorkspace) -> f64 {
+        let s = self.width_m;
+        let e = self.normal_stored_energy(f, ws);
         let delta = self.spacing_m();
         e + shear
             .iter()

@@ -781,6 +781,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     };
 
     let mut y = system.initial_state();
+    system.start_accumulators(0.0, &mut y);
     let mut t = 0.0;
     let t_start = options.warm_start.as_ref().map_or(0.0, |c| c.t_s);
     let end_s = t_start + options.duration_s;
@@ -1242,11 +1243,9 @@ fn write_sample(
         }),
     )
     .map_err(e)?;
-    let mut acc_buf = [0.0; ENERGY_NAMES.len()];
-    acc_buf.copy_from_slice(&y[l.energy()]);
-    acc_buf[0] = system.input_energy(t, y);
+    let (acc_buf, stored_now) = system.energy_account(t, y);
     let acc = &acc_buf[..];
-    let stored = system.stored_energy(t, y) - stored0;
+    let stored = stored_now - stored0;
     let residual = energy_balance_residual(acc, stored);
     let mut energy = serde_json::Map::new();
     for (name, v) in ENERGY_NAMES.iter().zip(acc) {

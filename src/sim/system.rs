@@ -33,6 +33,12 @@ pub const ENERGY_NAMES: [&str; 9] = [
     "preload_work_j",
 ];
 
+/// Index in [`ENERGY_NAMES`] of the exit release. Its state accumulator
+/// integrates the bounded elastic power into the normal layer,
+/// `integral s k_N eps R_N`, from `E_n(0)`; the release is that minus
+/// `E_n(t)` ([`MotorSystem::energy_account`], `LayerModel::normal_stored_energy`).
+pub const EXIT_RELEASE: usize = 6;
+
 /// Indices in [`ENERGY_NAMES`] of the work done on the motor.
 pub const SUPPLIED_ENERGIES: [usize; 2] = [0, 8];
 
@@ -432,6 +438,45 @@ impl<'m> MotorSystem<'m> {
         )
     }
 
+    /// Starts the exit-release accumulator of a fresh state at the normal
+    /// layer energy `E_n` (see [`EXIT_RELEASE`]).
+    pub fn start_accumulators(&mut self, t: f64, y: &mut [f64]) {
+        let e_n = self.normal_layer_energy(t, y);
+        y[self.layout.energy().start + EXIT_RELEASE] = e_n;
+    }
+
+    /// Normal elastic energy of the layer over the zones at `(t, y)` (J).
+    pub fn normal_layer_energy(&mut self, t: f64, y: &[f64]) -> f64 {
+        let cd = self.rotor_speed(t, y);
+        let f = self.fields(y, cd);
+        self.layer.find_zones(&f, &mut self.ws);
+        self.layer.normal_stored_energy(&f, &self.ws)
+    }
+
+    /// The exit release power from the exit edges' speeds at `(t, y)` (W),
+    /// singular where an exit edge turns tangent: a diagnostic for checking
+    /// the bounded form (Leibniz: `dE_n/dt = integral s k_N eps R_N - P_exit`).
+    pub fn exit_flux_power(&mut self, t: f64, y: &[f64]) -> f64 {
+        let mut dydt = vec![0.0; self.layout.dim()];
+        self.evaluate(t, y, &mut dydt);
+        let l = self.layout;
+        let cd = self.rotor_speed(t, y);
+        let f = self.fields(y, cd);
+        self.layer
+            .exit_flux_power(&f, &dydt[l.vs()], &dydt[l.vr()], dydt[l.cd()], &self.ws)
+    }
+
+    /// The energy account at `(t, y)`: the works in [`ENERGY_NAMES`] order
+    /// (electrical input with the capacitor's exact part, the exit release
+    /// from its bounded accumulator) and the total stored energy.
+    pub fn energy_account(&mut self, t: f64, y: &[f64]) -> ([f64; ENERGY_NAMES.len()], f64) {
+        let mut acc = [0.0; ENERGY_NAMES.len()];
+        acc.copy_from_slice(&y[self.layout.energy()]);
+        acc[0] = self.input_energy(t, y);
+        acc[EXIT_RELEASE] -= self.normal_layer_energy(t, y);
+        (acc, self.stored_energy(t, y))
+    }
+
     /// Total stored energy at `(t, y)` (J): kinetic, strain, static-force
     /// potential, layer elastic, capacitor.
     pub fn stored_energy(&mut self, t: f64, y: &[f64]) -> f64 {
@@ -598,13 +643,6 @@ impl<'m> MotorSystem<'m> {
             Some(d) => d.damping_power(vr),
             None => quadratic_form(&mr.damping, vr),
         };
-        let exit = self.layer.exit_flux_power(
-            &f,
-            self.tmp_s.as_slice(),
-            self.tmp_r.as_slice(),
-            cdd,
-            &self.ws,
-        );
         let output = -external_force * cd;
         let e = l.energy();
         let powers = [
@@ -614,7 +652,8 @@ impl<'m> MotorSystem<'m> {
             self.ws.slip_power_w,
             self.ws.normal_viscous_power_w,
             self.ws.shear_viscous_power_w,
-            exit,
+            // Bounded stand-in for the exit release (see EXIT_RELEASE).
+            self.ws.normal_elastic_power_w,
             output,
             preload_force * vr[0],
         ];

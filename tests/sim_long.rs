@@ -185,3 +185,75 @@ fn topology_change_is_located_where_the_contact_opens() {
         "{hb} {ha} vs {scale}"
     );
 }
+
+/// Issue #12: the dragging quadrant at 360 rpm with every non-operating
+/// harmonic seeded at 1 nm, through the parasitic pair's growth and the
+/// contact's zone changes (hundreds of topology events), at the default 192
+/// layer points: the energy balance stays below 1e-6 of the energy supplied
+/// (electrical input, preload work and the rig's work) at every sample.
+/// Before the exit release took its bounded form (an exit edge turning
+/// tangent had a 1/sqrt singular power) it reached -1.2e-6 at 2.3 ms.
+#[test]
+#[ignore]
+fn dragging_at_360_rpm_keeps_the_balance_through_the_parasitic_growth() {
+    let sc = Scenario::from_file(std::path::Path::new(
+        "tests/scenarios/usr60-dragging-360-seeded.toml",
+    ))
+    .unwrap();
+    let model = Model::build(&sc).unwrap();
+    let mut o = RunOptions::from_model(&model);
+    o.show_progress = false;
+    let path = std::env::temp_dir().join(format!("usm-long-{}-360.mcap", std::process::id()));
+    let s = usm::sim::run(&model, &o, &path).unwrap();
+    assert_eq!(s.status, "completed");
+    assert!(
+        s.topology_events > 100,
+        "{} topology events",
+        s.topology_events
+    );
+    assert_balance_of_supplied(&path, 1e-6);
+}
+
+/// Asserts the balance residual below `tolerance` of the energy supplied at
+/// every sample of `path`.
+fn assert_balance_of_supplied(path: &std::path::Path, tolerance: f64) {
+    let energy = read_messages(path, "/energy").unwrap();
+    let mut worst: f64 = 0.0;
+    for (t, e) in &energy {
+        let supplied = e["supplied_j"].as_f64().unwrap();
+        let residual = e["balance_residual_j"].as_f64().unwrap();
+        if supplied > 1e-12 {
+            assert!(
+                residual.abs() < tolerance * supplied,
+                "t = {t} ns: residual {residual} J of {supplied} J supplied"
+            );
+            worst = worst.max(residual.abs() / supplied);
+        }
+    }
+    eprintln!(
+        "{} samples, worst balance {worst:.2e} of the energy supplied",
+        energy.len()
+    );
+}
+
+/// Issue #12: the shipped standing-wave scenario (3 ms, about 1,200
+/// topology events as the zones split and merge at the nodes) closes its
+/// balance to 1e-7 of the energy supplied at every sample.
+#[test]
+#[ignore]
+fn standing_wave_keeps_the_balance_below_1e_7() {
+    let sc =
+        Scenario::from_file(std::path::Path::new("scenarios/usr60-standing-wave.toml")).unwrap();
+    let model = Model::build(&sc).unwrap();
+    let mut o = RunOptions::from_model(&model);
+    o.show_progress = false;
+    let path = std::env::temp_dir().join(format!("usm-long-{}-sw.mcap", std::process::id()));
+    let s = usm::sim::run(&model, &o, &path).unwrap();
+    assert_eq!(s.status, "completed");
+    assert!(
+        s.topology_events > 500,
+        "{} topology events",
+        s.topology_events
+    );
+    assert_balance_of_supplied(&path, 1e-7);
+}

@@ -506,7 +506,11 @@ fn exit_release_satisfies_leibniz_over_the_moving_zones() {
     let exit = sys.exit_flux_power(t, &y);
     let dt = 1e-9;
     let energy_at = |sys: &mut MotorSystem, sign: f64| {
-        let ys: Vec<f64> = y.iter().zip(&dydt).map(|(v, d)| v + sign * dt * d).collect();
+        let ys: Vec<f64> = y
+            .iter()
+            .zip(&dydt)
+            .map(|(v, d)| v + sign * dt * d)
+            .collect();
         sys.normal_layer_energy(t + sign * dt, &ys)
     };
     let rate = (energy_at(&mut sys, 1.0) - energy_at(&mut sys, -1.0)) / (2.0 * dt);

@@ -1067,7 +1067,28 @@ impl Integrator {
                 if hi == t_new {
                     self.y_sig_hi.copy_from_slice(&self.y_new);
                 } else {
-                    view.eval(hi, &mut self.y_sig_hi);
+                    // The restart state by a step of the method from t to
+                    // hi (shorter than the accepted one, so within its
+                    // error), not by the dense output, whose lower order
+                    // would add an error at every restart (measured: DOPRI5
+                    // on the standing wave, 1,295 topology restarts in 3 ms).
+                    let trial = rk::attempt(
+                        method,
+                        system,
+                        t,
+                        hi - t,
+                        &self.y,
+                        &mut self.k,
+                        &mut self.y_sig_hi,
+                        &mut self.y_stage,
+                        &mut self.y_dense,
+                        &self.atol,
+                        &self.rtol,
+                        &mut self.stats.rhs_evaluations,
+                    );
+                    if !matches!(trial, Trial::Finite(..)) {
+                        view.eval(hi, &mut self.y_sig_hi);
+                    }
                 }
                 self.y.copy_from_slice(&self.y_sig_hi);
                 self.t = hi;

@@ -551,7 +551,14 @@ mod tests {
             );
             assert!(matches!(trial, Trial::Finite(..)));
             if evaluates_fsal_after_accept(method) {
-                assert!(finish_fsal(method, &mut sys, t + h, &y_new, &mut k, &mut nfev));
+                assert!(finish_fsal(
+                    method,
+                    &mut sys,
+                    t + h,
+                    &y_new,
+                    &mut k,
+                    &mut nfev
+                ));
             }
             prepare_dense(
                 method,
@@ -600,7 +607,10 @@ mod tests {
     fn ark548_is_fifth_order_explicit_and_additive() {
         // Without implicit components the explicit part alone.
         let order = convergence_order(Method::Ark548, 8);
-        assert!((order - 5.0).abs() < 0.3, "explicit part: observed order {order}");
+        assert!(
+            (order - 5.0).abs() < 0.3,
+            "explicit part: observed order {order}"
+        );
         // Velocity implicit, position explicit, damping in the implicit part:
         // the additive order conditions of the pair (order 5) apply.
         let damped = |implicit| Pendulum {
@@ -614,7 +624,10 @@ mod tests {
             max_diff(y.last().unwrap(), reference)
         };
         let order = (error(8) / error(16)).log2();
-        assert!((order - 5.0).abs() < 0.3, "additive: observed order {order}");
+        assert!(
+            (order - 5.0).abs() < 0.3,
+            "additive: observed order {order}"
+        );
     }
 
     /// Stiff implicit part: the velocity relaxes with `c = 1e8` while the
@@ -635,7 +648,11 @@ mod tests {
         // Relative size of the neglected terms: O(1/c^2) on the manifold.
         assert!((x - exact).abs() < 1e-12, "x {x}, slow manifold {exact}");
         let v = ends.last().unwrap()[1];
-        assert!((v + x.sin() / c).abs() < 1e-15, "v {v}, manifold {}", -x.sin() / c);
+        assert!(
+            (v + x.sin() / c).abs() < 1e-15,
+            "v {v}, manifold {}",
+            -x.sin() / c
+        );
     }
 
     #[test]

@@ -923,3 +923,49 @@ fn signature_changes_are_located_by_bisection() {
         assert!(sys.signature_calls < 200 * (stats.accepted_steps + 1));
     }
 }
+
+/// A call that pauses every few accepted steps (`pause_after_accepted`) and
+/// is continued takes exactly the steps of one uninterrupted call: same
+/// samples, same events, the same final state to the bit, for every method
+/// (the step controller's memory is carried across the pause).
+#[test]
+fn paused_and_continued_calls_take_the_uninterrupted_steps() {
+    for method in [Method::Dopri5, Method::Dop853, Method::Ark548] {
+        let run = |pause: u64| {
+            let mut s = settings(method, 1e-9).with_sampling_interval(0.0, 0.37);
+            s.pause_after_accepted = pause;
+            let mut integ = Integrator::new(s);
+            let mut sys = Oscillator::crossing(Direction::Either);
+            let mut rec = Recorder::default();
+            let mut stats = integ
+                .integrate(&mut sys, 0.0, &[1.0, 0.0], 20.0, &mut rec)
+                .unwrap();
+            let mut calls = 1;
+            while stats.paused {
+                stats = integ.continue_to(&mut sys, 20.0, &mut rec).unwrap();
+                calls += 1;
+            }
+            (
+                integ.state().to_vec(),
+                rec,
+                calls,
+                integ.total_stats().clone(),
+            )
+        };
+        let (y_once, rec_once, calls_once, st_once) = run(0);
+        let (y_paused, rec_paused, calls_paused, st_paused) = run(7);
+        assert_eq!(calls_once, 1);
+        assert!(calls_paused > 3, "{method:?}: {calls_paused} calls");
+        assert_eq!(y_once, y_paused, "{method:?}");
+        assert_eq!(rec_once.samples, rec_paused.samples, "{method:?}");
+        assert_eq!(rec_once.events.len(), rec_paused.events.len(), "{method:?}");
+        assert_eq!(
+            st_once.accepted_steps, st_paused.accepted_steps,
+            "{method:?}"
+        );
+        assert_eq!(
+            st_once.rejected_steps, st_paused.rejected_steps,
+            "{method:?}"
+        );
+    }
+}

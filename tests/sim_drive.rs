@@ -580,3 +580,75 @@ fn preload_ramp_at_rest_settles_at_the_new_preload() {
     assert!(left < 2e-3, "{left}");
     assert!((normal / 300.0 - 1.0).abs() < 2e-3, "{normal}");
 }
+
+/// Issue #12: a voltage step (`ramp_s = 0`) on the motor at rest. The
+/// clamped capacitance takes its charge `C dV` at the step; at the
+/// terminals that work is exactly the capacitor energy's jump
+/// `V^T C V / 2` (the source's internal loss `C dV^2 / 2` lies outside the
+/// motor), so the input jumps by it and the balance stays closed through
+/// the step: below 1e-9 of the energy supplied at every sample of the
+/// 10 us after it (later the ordinary integration error of the ringing
+/// structure accumulates at the rtol's level).
+#[test]
+fn voltage_step_without_ramp_closes_the_balance() {
+    let mut sc = Scenario::preset("usr60").unwrap();
+    sc.excitation.frequency_hz = 43_500.0;
+    sc.excitation.voltage_a_v = 0.0;
+    sc.excitation.voltage_b_v = 0.0;
+    let step_s = 1e-5;
+    let volts = 400.0;
+    for quantity in [Quantity::VoltageAV, Quantity::VoltageBV] {
+        sc.schedule.push(ScheduleEntry {
+            time_s: step_s,
+            quantity,
+            value: volts,
+            ramp_s: 0.0,
+        });
+    }
+    let model = Model::build(&sc).unwrap();
+    let path = out("voltage-step.mcap");
+    let s = usm::sim::run(&model, &options(&model, 2.2e-5), &path).unwrap();
+    assert_eq!(s.status, "completed");
+    let c = model.piezo.capacitance_f;
+    // V_A = V sin(phi), V_B = V cos(phi + dphi) at the step's phase.
+    let frac = model.geometry.ring_fraction;
+    let energy = read_messages(&path, "/energy").unwrap();
+    let (mut before, mut after) = (0usize, 0usize);
+    for (t, e) in &energy {
+        let t = *t as f64 * 1e-9;
+        let supplied = e["supplied_j"].as_f64().unwrap();
+        let residual = e["balance_residual_j"].as_f64().unwrap();
+        if t < step_s {
+            assert_eq!(supplied, 0.0, "t = {t}: supplied {supplied}");
+            before += 1;
+        } else {
+            assert!(
+                residual.abs() < 1e-9 * supplied,
+                "t = {t}: residual {residual} J of {supplied} J"
+            );
+            after += 1;
+        }
+    }
+    assert!(
+        before > 5 && after > 5,
+        "{before} samples before, {after} after"
+    );
+    // The first sample after the step: the input is the capacitor's energy
+    // at the voltages there plus the motional work of one sample interval.
+    let (t1, e1) = energy
+        .iter()
+        .find(|(t, _)| *t as f64 * 1e-9 >= step_s)
+        .unwrap();
+    let t1 = *t1 as f64 * 1e-9;
+    let (exc, _) = drive_from_scenario(&sc);
+    let v = exc.at(t1);
+    let cap = 0.5
+        * (c[0][0] * v.a_v * v.a_v + 2.0 * c[0][1] * v.a_v * v.b_v + c[1][1] * v.b_v * v.b_v)
+        / frac;
+    let input = e1["input_j"].as_f64().unwrap();
+    eprintln!("input {input:.9e} J, capacitor {cap:.9e} J at t = {t1:.3e} s");
+    assert!(
+        (input - cap).abs() < 1e-3 * cap,
+        "input {input} J vs capacitor energy {cap} J"
+    );
+}

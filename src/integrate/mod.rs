@@ -245,6 +245,10 @@ pub struct Settings {
     pub h_max: f64,
     /// Trial steps (accepted + rejected) allowed per `integrate` call.
     pub max_steps: u64,
+    /// Return early (`Stats::paused`, a valid continuation point) after this
+    /// many accepted steps of one call, at a step end: the caller can write
+    /// and flush, then continue with the same steps. 0: never.
+    pub pause_after_accepted: u64,
     /// Sub-intervals per step on which event signs are checked, so two
     /// crossings in one step are not mistaken for none.
     pub event_subintervals: usize,
@@ -279,6 +283,7 @@ impl Settings {
             h_min: 0.0,
             h_max: f64::INFINITY,
             max_steps: 10_000_000,
+            pause_after_accepted: 0,
             event_subintervals: 4,
             event_rel_tol: 1e-12,
             event_abs_tol: 0.0,
@@ -326,6 +331,8 @@ pub struct Stats {
     /// Time reached: `t_end`, or the event time after [`EventAction::Stop`].
     pub t_final: f64,
     pub stopped_by_event: bool,
+    /// The call returned before `t_end` after `Settings::pause_after_accepted` steps.
+    pub paused: bool,
 }
 
 impl Stats {
@@ -345,6 +352,7 @@ impl Stats {
         self.error_dominance.iter_mut().for_each(|c| *c = 0);
         self.t_final = f64::NAN;
         self.stopped_by_event = false;
+        self.paused = false;
     }
 
     fn accumulate(&mut self, other: &Stats) {
@@ -367,6 +375,7 @@ impl Stats {
         }
         self.t_final = other.t_final;
         self.stopped_by_event = other.stopped_by_event;
+        self.paused = other.paused;
     }
 }
 
@@ -434,6 +443,9 @@ pub struct Integrator {
     events: EventWork,
     /// Step size to try first in the next call.
     h_next: Option<f64>,
+    /// The step controller's memory (the last accepted error), kept for a
+    /// continuing call so that it takes the steps an uninterrupted one would.
+    facold: f64,
     /// Grid index of the next sample to deliver.
     next_sample: u64,
     /// Crossings before this time belong to the last restart point.
@@ -456,6 +468,15 @@ pub struct ResumePoint {
     pub quiet_until: f64,
     /// Events silenced in the quiet window after the last restart.
     pub quiet: Vec<bool>,
+    /// The step controller's memory (files of usm <= 0.3 lack it: the
+    /// controller's start value then).
+    #[serde(default = "initial_facold")]
+    pub facold: f64,
+}
+
+/// The step controller's memory at the start of a run (Hairer's 1e-4).
+fn initial_facold() -> f64 {
+    1e-4
 }
 
 impl Integrator {
@@ -469,6 +490,7 @@ impl Integrator {
             next_sample: self.next_sample,
             quiet_until: self.quiet_until,
             quiet: self.events.quiet.clone(),
+            facold: self.facold,
         })
     }
 
@@ -478,6 +500,7 @@ impl Integrator {
         self.t = p.t;
         self.y = p.y.clone();
         self.h_next = p.h_next;
+        self.facold = p.facold;
         self.next_sample = p.next_sample;
         self.quiet_until = p.quiet_until;
         self.events.quiet = p.quiet.clone();
@@ -501,6 +524,7 @@ impl Integrator {
             rtol: Vec::new(),
             events: EventWork::default(),
             h_next: None,
+            facold: initial_facold(),
             next_sample: 0,
             quiet_until: f64::NEG_INFINITY,
             can_continue: false,
@@ -542,6 +566,7 @@ impl Integrator {
     /// an unrelated new run with the same settings and buffers.
     pub fn reset(&mut self) {
         self.h_next = None;
+        self.facold = initial_facold();
         self.next_sample = 0;
         self.quiet_until = f64::NEG_INFINITY;
         self.can_continue = false;
@@ -823,7 +848,11 @@ impl Integrator {
         }
 
         let wants_steps = observer.wants_steps();
-        let mut facold: f64 = 1e-4;
+        let mut facold: f64 = if continuing {
+            self.facold
+        } else {
+            initial_facold()
+        };
         let mut rejected_last = false;
         let mut last_non_finite: Option<NonFiniteKind> = None;
         let mut attempts: u64 = 0;
@@ -1111,6 +1140,11 @@ impl Integrator {
                 std::mem::swap(&mut self.y, &mut self.y_new);
                 self.k.copy_within(fsal * n..(fsal + 1) * n, 0);
                 self.t = t_new;
+                let pause = self.settings.pause_after_accepted;
+                if pause > 0 && self.stats.accepted_steps >= pause && self.t < t_end {
+                    self.stats.paused = true;
+                    break;
+                }
                 continue;
             };
 
@@ -1155,6 +1189,7 @@ impl Integrator {
             }
         }
         self.h_next = Some(h);
+        self.facold = facold;
         Ok(())
     }
 }

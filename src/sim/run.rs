@@ -653,6 +653,11 @@ fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
     })
 }
 
+/// Accepted steps after which a segment pauses to write and flush what it
+/// sampled (a deterministic count, so reruns take the same steps): with the
+/// default scheme about 0.5-2 s of wall time, the most a killed run loses.
+pub const PAUSE_STEPS: u64 = 2000;
+
 /// Integrator settings of a run: per-component absolute tolerances scaled
 /// to the physical size of each state (modal amplitudes ~1 um at 40 kHz,
 /// layer shear, energies of the model strip), sampling on the output grid,
@@ -694,6 +699,7 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     settings.atol = Tolerance::PerComponent(atol);
     settings.h_max = period / 4.0;
     settings.samples_at_step_ends = true;
+    settings.pause_after_accepted = PAUSE_STEPS;
     settings
 }
 
@@ -781,8 +787,10 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     let mut t = 0.0;
     let t_start = options.warm_start.as_ref().map_or(0.0, |c| c.t_s);
     let end_s = t_start + options.duration_s;
-    // Short segments: SIGINT and progress are checked between them.
+    // Short segments: SIGINT and progress are checked between them, and
+    // the file is flushed; a segment also pauses every PAUSE_STEPS steps.
     let segment = (5.0 * period).min(options.duration_s);
+    let mut paused_segment: Option<(f64, f64, bool)> = None;
     let mut buffer = SampleBuffer {
         times: Vec::new(),
         states: Vec::new(),
@@ -903,25 +911,36 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             checkpoint(&mut rec, &integrator, &system, t, &prev_states)?;
             break;
         }
-        let mut t_end = (t + segment).min(end_s);
-        // Checkpoints at multiples of output.checkpoint_every_s end a segment.
-        let mut checkpoint_due = false;
-        if let Some(every) = checkpoint_every {
-            let next = ((t / every).floor() + 1.0) * every;
-            if next <= t_end {
-                t_end = next;
-                checkpoint_due = true;
+        // A segment paused after PAUSE_STEPS steps goes on to the same end.
+        let (t_end, t_next, checkpoint_due) = match paused_segment.take() {
+            Some(segment_end) => segment_end,
+            None => {
+                let mut t_end = (t + segment).min(end_s);
+                // Checkpoints at multiples of output.checkpoint_every_s end a segment.
+                let mut checkpoint_due = false;
+                if let Some(every) = checkpoint_every {
+                    let next = ((t / every).floor() + 1.0) * every;
+                    if next <= t_end {
+                        t_end = next;
+                        checkpoint_due = true;
+                    }
+                }
+                // A schedule step or kink ends the segment just before it (every stage
+                // sees the values before it) and the next one starts at it.
+                let mut t_next = t_end;
+                if let Some(&b) = breakpoints.iter().find(|&&b| b > t && b <= t_end) {
+                    t_end = f64::from_bits(b.to_bits() - 1).max(t);
+                    t_next = b;
+                }
+                (t_end, t_next, checkpoint_due)
             }
-        }
-        // A schedule step or kink ends the segment just before it (every stage
-        // sees the values before it) and the next one starts at it.
-        let mut t_next = t_end;
-        if let Some(&b) = breakpoints.iter().find(|&&b| b > t && b <= t_end) {
-            t_end = f64::from_bits(b.to_bits() - 1).max(t);
-            t_next = b;
-        }
+        };
         buffer.clear();
         let result = integrator.integrate(&mut system, t, &y, t_end, &mut buffer);
+        // The samples' evaluations below must not change the rhs's memory
+        // (the smoothed law's warm start) that the continuation sees.
+        let paused = matches!(&result, Ok(stats) if stats.paused);
+        let rhs_memory = paused.then(|| system.warm_start_rates().to_vec());
         // Write what was sampled, also when the segment failed; topology
         // events in time order between the samples.
         let mut next_change = 0;
@@ -984,6 +1003,14 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             next_change..n_changes,
         )?;
         match result {
+            Ok(_) if paused => {
+                t = integrator.time();
+                y.copy_from_slice(integrator.state());
+                paused_segment = Some((t_end, t_next, checkpoint_due));
+                if let Some(rates) = &rhs_memory {
+                    system.set_warm_start_rates(rates);
+                }
+            }
             Ok(_) => {
                 t = t_next;
                 y.copy_from_slice(integrator.state());

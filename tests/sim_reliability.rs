@@ -200,4 +200,28 @@ fn killed_run_leaves_a_readable_file() {
     let r = usm::analysis::analyze(&path, &Default::default()).unwrap();
     assert!(r.truncated.is_some());
     assert!(r.periods >= 8, "{}", r.periods);
+    // `usm replay` reads the scenario from the truncated file, says so and
+    // where it ends (the rerun itself is the start-up's: not waited for).
+    let mut replay = Command::new(env!("CARGO_BIN_EXE_usm"))
+        .args(["replay", "--quiet", "-o"])
+        .arg(out("killed-replay.mcap"))
+        .arg(&path)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut note = String::new();
+    {
+        use std::io::BufRead;
+        let stderr = replay.stderr.take().unwrap();
+        std::io::BufReader::new(stderr)
+            .read_line(&mut note)
+            .unwrap();
+    }
+    replay.kill().unwrap();
+    replay.wait().unwrap();
+    assert!(
+        note.contains("is truncated") && note.contains("up to t = "),
+        "{note}"
+    );
 }

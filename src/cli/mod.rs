@@ -429,6 +429,20 @@ fn run(cli: Cli) -> Result<(), CliError> {
             quiet,
         } => {
             let summary = crate::record::McapSummary::read(&file).map_err(input)?;
+            if let crate::record::SummarySource::Scan { stopped_by } = &summary.source {
+                let last = summary
+                    .time_range_ns
+                    .map_or(0.0, |(_, end)| end as f64 * 1e-9);
+                eprintln!(
+                    "note: {} is truncated (the writer did not finish it; killed?){}: it holds {} complete messages up to t = {last:.6e} s; replaying the recorded scenario in full",
+                    file.display(),
+                    stopped_by
+                        .as_ref()
+                        .map(|w| format!(", it ends early: {w}"))
+                        .unwrap_or_default(),
+                    summary.message_count
+                );
+            }
             let text = crate::record::read_attachment(&file, "scenario.toml").map_err(input)?;
             let text = String::from_utf8(text).map_err(|e| {
                 CliError::Input(format!(

@@ -301,7 +301,7 @@ impl Model {
             }
         }
         let stator_bending_d = stator.bending_stiffness_n_m;
-        let rotor_matrices = matrices::beam_matrices(&rotor_basis, &rotor, s);
+        let mut rotor_matrices = matrices::beam_matrices(&rotor_basis, &rotor, s);
 
         let ring_fraction = geometry.ring_fraction;
         let rotor_rigid_mass_kg = (p.rotor_moment_of_inertia_kg_m2 + p.attached_inertia_kg_m2)
@@ -594,6 +594,14 @@ impl Model {
             resolved.push(name, value, unit, origin, note);
         }
 
+        apply_modal_damping(
+            &scenario.damping,
+            n_waves,
+            &mut stator_matrices,
+            &mut rotor_matrices,
+            &mut resolved,
+        );
+
         apply_imperfection(
             &scenario.imperfection,
             n_waves,
@@ -635,6 +643,44 @@ impl Model {
         )
         .expect("operating pair exists");
         (0.5 * (pair[0].0 + pair[1].0)).sqrt() / (2.0 * PI)
+    }
+}
+
+/// Applies `[damping]`: adds `m_j omega_j / Q_j` to the damping of harmonic
+/// `j`'s cos and sin coordinates (`omega_j = sqrt(k_jj / m_jj)`, the body's
+/// uncoupled modal frequency; applied before `[imperfection]` moves the
+/// operating pair).
+fn apply_modal_damping(
+    damping: &crate::scenario::DampingSection,
+    n_waves: usize,
+    stator: &mut matrices::StructuralMatrices,
+    rotor: &mut matrices::StructuralMatrices,
+    resolved: &mut ResolvedParameters,
+) {
+    if damping.is_none() {
+        return;
+    }
+    for (is_rotor, body, m) in [(false, "stator", stator), (true, "rotor", rotor)] {
+        let harmonics = (m.mass.nrows() - 1) / 2;
+        for j in 1..=harmonics {
+            let Some(q) = damping.quality_factor(is_rotor, j as u32, n_waves as u32) else {
+                continue;
+            };
+            let mut rate = 0.0;
+            for i in [FourierBasis::cos_index(j), FourierBasis::sin_index(j)] {
+                let (mass, stiff) = (m.mass[(i, i)], m.stiffness[(i, i)]);
+                let omega = (stiff / mass).sqrt();
+                m.damping[(i, i)] += mass * omega / q;
+                rate = m.damping[(i, i)] / (2.0 * mass);
+            }
+            resolved.push(
+                format!("damping.{body}.harmonic_{j}.quality_factor"),
+                q,
+                "1",
+                Origin::Scenario,
+                format!("modal decay rate with the viscous damping {rate:.1} 1/s"),
+            );
+        }
     }
 }
 

@@ -371,6 +371,57 @@ impl ImperfectionSection {
     }
 }
 
+/// `[damping]`: modal damping of the stator's and rotor's harmonics added to
+/// the viscous damping per area (the stator's set by
+/// `stator_quality_factor` at the operating mode, the rotor's foundation
+/// dashpot): harmonic `j` of a body gets `d_j = m_j omega_j / Q_j` on its cos
+/// and sin coordinates, `m_j` and `omega_j` its uncoupled modal mass and
+/// frequency (loss in the bodies and their mounts; the seed damps the rotor's
+/// vibrations by layered springs, Section 4.4). None by default.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct DampingSection {
+    /// Quality factor of every stator harmonic but the operating one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stator_quality_factor: Option<f64>,
+    /// Quality factor of every rotor harmonic but the operating one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_quality_factor: Option<f64>,
+    /// Per-harmonic quality factors (override the uniform value; the
+    /// operating harmonic too).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub stator: Vec<HarmonicDamping>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub rotor: Vec<HarmonicDamping>,
+}
+
+impl DampingSection {
+    pub fn is_none(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The quality factor of harmonic `j` (`None`: no added damping).
+    pub fn quality_factor(&self, rotor: bool, j: u32, operating: u32) -> Option<f64> {
+        let (uniform, list) = if rotor {
+            (self.rotor_quality_factor, &self.rotor)
+        } else {
+            (self.stator_quality_factor, &self.stator)
+        };
+        list.iter()
+            .find(|h| h.harmonic == j)
+            .map(|h| h.quality_factor)
+            .or(if j == operating { None } else { uniform })
+    }
+}
+
+/// `[[damping.stator]]`, `[[damping.rotor]]`: one harmonic's quality factor.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HarmonicDamping {
+    pub harmonic: u32,
+    pub quality_factor: f64,
+}
+
 /// A quantity a schedule can change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -433,6 +484,8 @@ pub struct Scenario {
     pub initial: InitialSection,
     #[serde(default, skip_serializing_if = "ImperfectionSection::is_ideal")]
     pub imperfection: ImperfectionSection,
+    #[serde(default, skip_serializing_if = "DampingSection::is_none")]
+    pub damping: DampingSection,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub schedule: Vec<ScheduleEntry>,
 }
@@ -736,6 +789,43 @@ impl Scenario {
         }
         let n = self.model.harmonics;
         let nr = self.model.rotor_harmonics.unwrap_or(n);
+        let d = &self.damping;
+        for (k, q) in [
+            ("damping.stator_quality_factor", d.stator_quality_factor),
+            ("damping.rotor_quality_factor", d.rotor_quality_factor),
+        ] {
+            if let Some(q) = q {
+                if !(q.is_finite() && q > 0.0) {
+                    return Err(ScenarioError::field(k, q, "a finite quality factor > 0"));
+                }
+            }
+        }
+        for (body, list, max) in [("stator", &d.stator, n), ("rotor", &d.rotor, nr)] {
+            for (i, h) in list.iter().enumerate() {
+                let f = |k: &str| format!("damping.{body}[{i}].{k}");
+                if h.harmonic < 1 || h.harmonic > max {
+                    return Err(ScenarioError::field(
+                        &f("harmonic"),
+                        h.harmonic,
+                        &format!("an integer in 1..={max} (the {body}'s harmonics)"),
+                    ));
+                }
+                if list[..i].iter().any(|o| o.harmonic == h.harmonic) {
+                    return Err(ScenarioError::field(
+                        &f("harmonic"),
+                        h.harmonic,
+                        "a harmonic not listed before",
+                    ));
+                }
+                if !(h.quality_factor.is_finite() && h.quality_factor > 0.0) {
+                    return Err(ScenarioError::field(
+                        &f("quality_factor"),
+                        h.quality_factor,
+                        "a finite quality factor > 0",
+                    ));
+                }
+            }
+        }
         for (body, modes, max) in [("stator", &init.stator, n), ("rotor", &init.rotor, nr)] {
             for (i, m) in modes.iter().enumerate() {
                 let f = |k: &str| format!("initial.{body}[{i}].{k}");

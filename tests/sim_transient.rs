@@ -694,3 +694,76 @@ fn every_shipped_scenario_runs_and_reads_back() {
         assert!(read_messages(&path, "/rotor/state").unwrap().len() >= 3 * 32);
     }
 }
+
+/// The ledger of a harmonic (`output.harmonic_powers`, issue #13): the
+/// powers the contact's normal elastic and viscous pressure, its tangential
+/// stress and the damping feed into harmonic `j` of each body add up to the
+/// rate of that harmonic's modal energy `(m v^2 + k q^2) / 2` (diagonal
+/// matrices, no piezo forcing off the operating harmonic), to rounding; and
+/// without friction the tangential part vanishes.
+#[test]
+fn harmonic_power_ledger_closes_and_splits_by_stress() {
+    for mu in [0.2, 0.0] {
+        let mut sc = active_scenario(FrictionLawName::Smoothed);
+        sc.friction.mu0 = mu;
+        sc.load.mode = LoadMode::Speed;
+        sc.load.speed_rpm = 360.0;
+        let model = Model::build(&sc).unwrap();
+        let (exc, load) = usm::sim::system::drive_from_scenario(&sc);
+        let mut sys = MotorSystem::new(&model, exc, load, 96).unwrap();
+        let l = sys.layout;
+        let n = model.geometry.n_waves;
+        let omega = 2.0 * std::f64::consts::PI * sc.excitation.frequency_hz;
+        let mut y = sys.initial_state();
+        let (c, s) = (
+            usm::model::FourierBasis::cos_index,
+            usm::model::FourierBasis::sin_index,
+        );
+        y[l.qs().start + c(n)] = 2e-6;
+        y[l.vs().start + s(n)] = 2e-6 * omega;
+        // A parasitic pair's worth of motion on harmonics 1 and 2.
+        y[l.qs().start + c(2)] = 2e-7;
+        y[l.vs().start + s(2)] = 2e-7 * 0.47 * omega;
+        y[l.qr().start + c(1)] = 1e-7;
+        y[l.vr().start + c(1)] = -1e-7 * 0.52 * omega;
+        y[l.vs().start + c(1)] = 1e-7 * 0.52 * omega;
+        y[l.vr().start + s(2)] = 1e-7 * 0.47 * omega;
+        let t = 1e-4;
+        let p = sys.harmonic_powers(t, &y);
+        let mut dydt = vec![0.0; l.dim()];
+        sys.evaluate(t, &y, &mut dydt);
+        for (body, b, m, q, v) in [
+            ("stator", &p.stator, &model.stator_matrices, l.qs(), l.vs()),
+            ("rotor", &p.rotor, &model.rotor_matrices, l.qr(), l.vr()),
+        ] {
+            for j in [1usize, 2] {
+                let mut rate = 0.0;
+                for i in [c(j), s(j)] {
+                    let (qi, vi, ai) = (y[q.start + i], y[v.start + i], dydt[v.start + i]);
+                    rate += m.mass[(i, i)] * vi * ai + m.stiffness[(i, i)] * qi * vi;
+                }
+                let frac = model.geometry.ring_fraction;
+                let parts = [
+                    b.normal_elastic_w[j - 1],
+                    b.normal_viscous_w[j - 1],
+                    b.tangential_w[j - 1],
+                    b.damping_w[j - 1],
+                ];
+                let sum: f64 = parts.iter().sum();
+                let scale = parts.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
+                assert!(scale > 0.0, "{body} {j}: no power");
+                assert!(
+                    (sum - rate).abs() < 1e-10 * scale,
+                    "mu {mu}, {body} harmonic {j}: parts {parts:?} sum {sum} vs dE/dt {rate} (model strip, ring fraction {frac})"
+                );
+                if mu == 0.0 {
+                    assert!(
+                        parts[2].abs() < 1e-12 * scale,
+                        "{body} {j}: tangential {} without friction",
+                        parts[2]
+                    );
+                }
+            }
+        }
+    }
+}

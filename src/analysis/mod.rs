@@ -63,6 +63,42 @@ struct ModesMsg {
     q_m: Vec<f64>,
 }
 
+#[derive(Deserialize, Default, Clone, Debug)]
+struct BodyPowersMsg {
+    normal_elastic_w: Vec<f64>,
+    normal_viscous_w: Vec<f64>,
+    tangential_w: Vec<f64>,
+    damping_w: Vec<f64>,
+    energy_j: Vec<f64>,
+}
+
+#[derive(Deserialize, Debug)]
+struct HarmonicPowerMsg {
+    stator: BodyPowersMsg,
+    rotor: BodyPowersMsg,
+}
+
+/// Where a growing harmonic's energy comes from (`output.harmonic_powers`):
+/// over its growth window, the stator's and rotor's harmonic `j` together
+/// (the layer couples them; their mutual exchange cancels), each power as a
+/// rate `sum P / (2 sum E)` over the samples, so the parts add up to the
+/// energy-weighted growth rate.
+#[derive(Debug, Clone, Serialize)]
+pub struct GrowthLedger {
+    pub harmonic: usize,
+    pub from_s: f64,
+    pub to_s: f64,
+    pub normal_elastic_1_s: f64,
+    pub normal_viscous_1_s: f64,
+    pub tangential_1_s: f64,
+    pub damping_1_s: f64,
+    /// Half the fitted rate of the pair's energy (an amplitude rate).
+    pub energy_rate_1_s: f64,
+    /// `(E(to) - E(from) - integral of the powers) / (E(to) - E(from))`,
+    /// the integral by the trapezoid rule on the samples.
+    pub closure: f64,
+}
+
 #[derive(Deserialize)]
 struct RotorMsg {
     speed_rpm: f64,
@@ -103,6 +139,8 @@ struct Columns {
     probe_t: Vec<f64>,
     probe: Vec<f64>,
     rotor_modes_t: Vec<f64>,
+    power_t: Vec<f64>,
+    powers: Vec<HarmonicPowerMsg>,
 }
 
 /// Amplitude history and verdict of one harmonic.
@@ -214,6 +252,8 @@ pub struct Report {
     pub beating: BeatReport,
     pub squeal: Vec<Component>,
     pub settling: Vec<Settling>,
+    /// Where the growing harmonics' energy comes from (with `/harmonic_power`).
+    pub growth_ledger: Vec<GrowthLedger>,
     /// Period end times of the per-period series (s).
     #[serde(skip)]
     pub period_end_s: Vec<f64>,
@@ -272,6 +312,10 @@ fn read_columns(
                 c.p_out.push(v.output_power_w);
                 c.freq.push(v.frequency_hz);
             }),
+            "/harmonic_power" => m.json::<HarmonicPowerMsg>().map(|v| {
+                c.power_t.push(t);
+                c.powers.push(v);
+            }),
             "/probes" => m.json::<ProbesMsg>().map(|v| {
                 c.probe_t.push(t);
                 c.probe
@@ -304,6 +348,73 @@ fn read_columns(
         Err(e) => return Err(e.to_string()),
     };
     Ok((c, truncated))
+}
+
+/// [`GrowthLedger`] of every harmonic number that grows (not the operating
+/// family), on the window of its larger growth, when the file has
+/// `/harmonic_power`.
+fn growth_ledgers(c: &Columns, harmonics: &[HarmonicReport]) -> Vec<GrowthLedger> {
+    let mut out: Vec<GrowthLedger> = Vec::new();
+    if c.powers.is_empty() {
+        return out;
+    }
+    let mut growing: Vec<&HarmonicReport> = harmonics
+        .iter()
+        .filter(|h| h.grows && !h.driven && h.growth_from_s.is_some())
+        .collect();
+    growing.sort_by(|a, b| b.last_m.total_cmp(&a.last_m));
+    for h in growing {
+        let j = h.harmonic;
+        if out.iter().any(|l| l.harmonic == j) {
+            continue;
+        }
+        let (from_s, to_s) = (h.growth_from_s.unwrap_or(0.0), h.growth_to_s.unwrap_or(0.0));
+        let at = |v: &[f64]| v.get(j - 1).copied().unwrap_or(0.0);
+        // Per sample: [elastic, viscous, tangential, damping, energy] of the pair.
+        let rows: Vec<(f64, [f64; 5])> = c
+            .power_t
+            .iter()
+            .zip(&c.powers)
+            .filter(|(t, _)| **t >= from_s && **t <= to_s)
+            .map(|(t, p)| {
+                let mut v = [0.0; 5];
+                for b in [&p.stator, &p.rotor] {
+                    v[0] += at(&b.normal_elastic_w);
+                    v[1] += at(&b.normal_viscous_w);
+                    v[2] += at(&b.tangential_w);
+                    v[3] += at(&b.damping_w);
+                    v[4] += at(&b.energy_j);
+                }
+                (*t, v)
+            })
+            .collect();
+        if rows.len() < 8 {
+            continue;
+        }
+        let energy: f64 = rows.iter().map(|r| r.1[4]).sum();
+        let part = |i: usize| rows.iter().map(|r| r.1[i]).sum::<f64>() / (2.0 * energy);
+        let mut integral = 0.0;
+        for w in rows.windows(2) {
+            let (a, b) = (&w[0].1, &w[1].1);
+            integral +=
+                0.5 * (a[..4].iter().sum::<f64>() + b[..4].iter().sum::<f64>()) * (w[1].0 - w[0].0);
+        }
+        let d_energy = rows[rows.len() - 1].1[4] - rows[0].1[4];
+        let ts: Vec<f64> = rows.iter().map(|r| r.0).collect();
+        let es: Vec<f64> = rows.iter().map(|r| r.1[4].max(f64::MIN_POSITIVE)).collect();
+        out.push(GrowthLedger {
+            harmonic: j,
+            from_s,
+            to_s,
+            normal_elastic_1_s: part(0),
+            normal_viscous_1_s: part(1),
+            tangential_1_s: part(2),
+            damping_1_s: part(3),
+            energy_rate_1_s: 0.5 * log_rate(&ts, &es),
+            closure: (d_energy - integral) / d_energy,
+        });
+    }
+    out
 }
 
 /// Uniform sampling interval of `t` (s), or an error naming the topic.
@@ -652,6 +763,8 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
         }
     }
 
+    let growth_ledger = growth_ledgers(&c, &harmonics);
+
     // Beating: envelope of the operating pair.
     let env_samples: Vec<f64> = c.stator.iter().map(|q| amplitude(q, n_op)).collect();
     let (emax, emin) = op_amp
@@ -891,6 +1004,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
         },
         squeal,
         settling,
+        growth_ledger,
         period_end_s: ends,
         envelope_m: op_amp,
         spectra,
@@ -997,6 +1111,22 @@ impl Report {
                 s,
                 "  growing harmonics  {} more (table below)",
                 growing.len() - 4
+            );
+        }
+        for l in self.growth_ledger.iter().take(4) {
+            let _ = writeln!(
+                s,
+                "  growth ledger      harmonic {} (stator + rotor), {:.4}..{:.4} ms: normal elastic {:+.0} 1/s, normal viscous {:+.0}, tangential {:+.0}, damping {:+.0}; sum {:+.0}, energy rate {:+.0} (closes to {:.1e})",
+                l.harmonic,
+                l.from_s * 1e3,
+                l.to_s * 1e3,
+                l.normal_elastic_1_s,
+                l.normal_viscous_1_s,
+                l.tangential_1_s,
+                l.damping_1_s,
+                l.normal_elastic_1_s + l.normal_viscous_1_s + l.tangential_1_s + l.damping_1_s,
+                l.energy_rate_1_s,
+                l.closure
             );
         }
         if driven > 0 {

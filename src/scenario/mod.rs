@@ -301,6 +301,13 @@ pub struct OutputSection {
     /// Displacement magnification of `/scene`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scene_magnification: Option<f64>,
+    /// Write `/harmonic_power` every sample: per stator and rotor harmonic
+    /// the power fed by the contact's normal elastic and viscous pressure
+    /// and its tangential stress, the damping's, and the harmonic's energy
+    /// (the ledger of a growing harmonic; `usm analyze` splits its growth
+    /// rate by it).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub harmonic_powers: bool,
 }
 
 impl Default for OutputSection {
@@ -311,6 +318,7 @@ impl Default for OutputSection {
             checkpoint_every_s: None,
             scene_every_samples: None,
             scene_magnification: None,
+            harmonic_powers: false,
         }
     }
 }

@@ -199,6 +199,14 @@ pub struct LayerWorkspace {
     /// `integral s k_N eps R_N` (W): bounded, unlike the exit-edge flux (see
     /// [`LayerModel::normal_stored_energy`]).
     pub normal_elastic_power_w: f64,
+    /// With `split_forces` (set for samples, off in the right-hand side):
+    /// the normal part of the generalized forces (elastic + viscous
+    /// pressure) and its viscous part; the tangential part is the rest.
+    pub split_forces: bool,
+    pub stator_force_normal: Vec<f64>,
+    pub stator_force_viscous: Vec<f64>,
+    pub rotor_force_normal: Vec<f64>,
+    pub rotor_force_viscous: Vec<f64>,
     /// Cell-averaged pressure, stress and shear rate of every point.
     pub point_pressure_pa: Vec<f64>,
     pub point_stress_pa: Vec<f64>,
@@ -288,6 +296,11 @@ impl LayerModel {
             normal_viscous_power_w: 0.0,
             normal_elastic_power_w: 0.0,
             shear_viscous_power_w: 0.0,
+            split_forces: false,
+            stator_force_normal: vec![0.0; stator_dim],
+            stator_force_viscous: vec![0.0; stator_dim],
+            rotor_force_normal: vec![0.0; rotor_dim],
+            rotor_force_viscous: vec![0.0; rotor_dim],
             point_pressure_pa: vec![0.0; self.points],
             point_stress_pa: vec![0.0; self.points],
             point_rate_m_s: vec![0.0; self.points],
@@ -739,6 +752,15 @@ impl LayerModel {
         );
         let (mut rigid, mut normal, mut visc, mut elastic) = (0.0, 0.0, 0.0, 0.0);
         let kn = self.normal_stiffness_n_m3;
+        let split = ws.split_forces;
+        let (mut fsv, mut frv) = (
+            std::mem::take(&mut ws.stator_force_viscous),
+            std::mem::take(&mut ws.rotor_force_viscous),
+        );
+        if split {
+            fsv.iter_mut().for_each(|v| *v = 0.0);
+            frv.iter_mut().for_each(|v| *v = 0.0);
+        }
         self.for_each_node(ws, |x, w| {
             let n = self.normal_with_row(ws, cd, x, &mut rows);
             let wp = s * w * n.pressure;
@@ -748,12 +770,27 @@ impl LayerModel {
             for (q, r) in fr.iter_mut().zip(&rows[..nr]) {
                 *q += wp * r;
             }
+            if split {
+                let wv = s * w * kn_theta * n.rate;
+                for (q, r) in fsv.iter_mut().zip(&rows[..ns]) {
+                    *q -= wv * r;
+                }
+                for (q, r) in frv.iter_mut().zip(&rows[..nr]) {
+                    *q += wv * r;
+                }
+            }
             rigid -= wp * n.eps_d1;
             normal += wp;
             visc += s * w * kn_theta * n.rate * n.rate;
             elastic += s * w * kn * n.eps * n.rate;
         });
         ws.rows_s = rows;
+        if split {
+            ws.stator_force_normal.copy_from_slice(&fs);
+            ws.rotor_force_normal.copy_from_slice(&fr);
+        }
+        ws.stator_force_viscous = fsv;
+        ws.rotor_force_viscous = frv;
         ws.stator_force = fs;
         ws.rotor_force = fr;
         ws.rigid_force_n = rigid;

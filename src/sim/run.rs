@@ -447,6 +447,8 @@ struct Channels {
     log: ChannelId,
     /// `foxglove.SceneUpdate`, when `output.scene_every_samples` is set.
     scene: Option<ChannelId>,
+    /// `usm.HarmonicPower`, when `output.harmonic_powers` is set.
+    harmonic_power: Option<ChannelId>,
 }
 
 fn object_schema(title: &str, props: &[(&str, &str)]) -> serde_json::Value {
@@ -463,8 +465,31 @@ fn object_schema(title: &str, props: &[(&str, &str)]) -> serde_json::Value {
     json!({"title": title, "type": "object", "properties": p})
 }
 
-fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
+fn add_channels(rec: &mut Recorder, scene: bool, powers: bool) -> Result<Channels, String> {
     let e = |e: crate::record::RecordError| e.to_string();
+    let harmonic_power = if powers {
+        let body = object_schema(
+            "usm.BodyHarmonicPower",
+            &[
+                ("normal_elastic_w", "array"),
+                ("normal_viscous_w", "array"),
+                ("tangential_w", "array"),
+                ("damping_w", "array"),
+                ("energy_j", "array"),
+            ],
+        );
+        Some(
+            rec.add_channel(
+                "/harmonic_power",
+                "usm.HarmonicPower",
+                &json!({"title": "usm.HarmonicPower", "type": "object",
+                        "properties": {"stator": body, "rotor": body}}),
+            )
+            .map_err(e)?,
+        )
+    } else {
+        None
+    };
     let schema = |text: &str| -> serde_json::Value {
         serde_json::from_str(text).expect("embedded Foxglove schema is JSON")
     };
@@ -629,6 +654,7 @@ fn add_channels(rec: &mut Recorder, scene: bool) -> Result<Channels, String> {
             .map_err(e)?,
         log,
         scene,
+        harmonic_power,
         checkpoint: rec
             .add_channel(
                 "/checkpoint",
@@ -721,6 +747,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     let ch = add_channels(
         &mut rec,
         model.scenario.output.scene_every_samples.is_some(),
+        model.scenario.output.harmonic_powers,
     )?;
     let mut meta = BTreeMap::new();
     meta.insert(
@@ -1155,6 +1182,27 @@ fn write_sample(
 ) -> Result<(f64, f64), String> {
     let e = |e: crate::record::RecordError| e.to_string();
     let time_ns = (t * 1e9).round() as u64;
+    if let Some(channel) = ch.harmonic_power {
+        // Full-ring values, as the other topics.
+        let p = system.harmonic_powers(t, y);
+        let frac = system.model.geometry.ring_fraction;
+        let ring = |v: &[f64]| v.iter().map(|x| x / frac).collect::<Vec<_>>();
+        let body = |b: &super::system::BodyHarmonicPowers| {
+            json!({
+                "normal_elastic_w": ring(&b.normal_elastic_w),
+                "normal_viscous_w": ring(&b.normal_viscous_w),
+                "tangential_w": ring(&b.tangential_w),
+                "damping_w": ring(&b.damping_w),
+                "energy_j": ring(&b.energy_j),
+            })
+        };
+        rec.write_json(
+            channel,
+            time_ns,
+            &json!({"stator": body(&p.stator), "rotor": body(&p.rotor)}),
+        )
+        .map_err(e)?;
+    }
     let d = system.evaluate(t, y, scratch);
     if let Some(scene) = ch.scene {
         let out = &system.model.scenario.output;

@@ -79,6 +79,25 @@ pub fn energy_supplied_scale(accumulators: &[f64]) -> f64 {
         + rig_work(accumulators)
 }
 
+/// Per harmonic `1..=N` of one body (index `j - 1`): the power the contact's
+/// normal elastic pressure, its viscous pressure and its tangential stress
+/// feed into the harmonic, the damping's (negative) power, and the energy.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct BodyHarmonicPowers {
+    pub normal_elastic_w: Vec<f64>,
+    pub normal_viscous_w: Vec<f64>,
+    pub tangential_w: Vec<f64>,
+    pub damping_w: Vec<f64>,
+    pub energy_j: Vec<f64>,
+}
+
+/// [`MotorSystem::harmonic_powers`].
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct HarmonicPowers {
+    pub stator: BodyHarmonicPowers,
+    pub rotor: BodyHarmonicPowers,
+}
+
 /// Index ranges of the state vector.
 #[derive(Debug, Clone, Copy)]
 pub struct Layout {
@@ -464,6 +483,69 @@ impl<'m> MotorSystem<'m> {
         let f = self.fields(y, cd);
         self.layer
             .exit_flux_power(&f, &dydt[l.vs()], &dydt[l.vr()], dydt[l.cd()], &self.ws)
+    }
+
+    /// Power into each harmonic of the stator and rotor at `(t, y)`, by the
+    /// contact's parts and the damping, and the harmonic's own energy: the
+    /// ledger of a growing harmonic (issue #13). Harmonic `j`'s entries sum
+    /// its cos and sin coordinates; the energy is `(m v^2 + k q^2) / 2` with
+    /// the uncoupled diagonal matrices (the uniform ring's).
+    pub fn harmonic_powers(&mut self, t: f64, y: &[f64]) -> HarmonicPowers {
+        let mut dydt = vec![0.0; self.layout.dim()];
+        // A diagnostic: the run's trajectory must not see its evaluation
+        // through the smoothed law's warm start.
+        let rates = self.ws.point_rate_m_s.clone();
+        self.ws.split_forces = true;
+        self.evaluate(t, y, &mut dydt);
+        self.ws.split_forces = false;
+        self.ws.point_rate_m_s.copy_from_slice(&rates);
+        let l = self.layout;
+        let ws = &self.ws;
+        let body = |matrices: &crate::model::matrices::StructuralMatrices,
+                    total: &[f64],
+                    normal: &[f64],
+                    viscous: &[f64],
+                    q: &[f64],
+                    v: &[f64]| {
+            let harmonics = (q.len() - 1) / 2;
+            let mut out = BodyHarmonicPowers::default();
+            for j in 1..=harmonics {
+                let (mut el, mut vi, mut ta, mut da, mut en) = (0.0, 0.0, 0.0, 0.0, 0.0);
+                for i in [FourierBasis::cos_index(j), FourierBasis::sin_index(j)] {
+                    vi += viscous[i] * v[i];
+                    el += (normal[i] - viscous[i]) * v[i];
+                    ta += (total[i] - normal[i]) * v[i];
+                    da -= matrices.damping[(i, i)] * v[i] * v[i];
+                    en += 0.5
+                        * (matrices.mass[(i, i)] * v[i] * v[i]
+                            + matrices.stiffness[(i, i)] * q[i] * q[i]);
+                }
+                out.normal_elastic_w.push(el);
+                out.normal_viscous_w.push(vi);
+                out.tangential_w.push(ta);
+                out.damping_w.push(da);
+                out.energy_j.push(en);
+            }
+            out
+        };
+        HarmonicPowers {
+            stator: body(
+                &self.model.stator_matrices,
+                &ws.stator_force,
+                &ws.stator_force_normal,
+                &ws.stator_force_viscous,
+                &y[l.qs()],
+                &y[l.vs()],
+            ),
+            rotor: body(
+                &self.model.rotor_matrices,
+                &ws.rotor_force,
+                &ws.rotor_force_normal,
+                &ws.rotor_force_viscous,
+                &y[l.qr()],
+                &y[l.vr()],
+            ),
+        }
     }
 
     /// The energy account at `(t, y)`: the works in [`ENERGY_NAMES`] order

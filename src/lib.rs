@@ -11,3 +11,4 @@ pub mod model;
 pub mod record;
 pub mod scenario;
 pub mod sim;
+pub mod steady;

@@ -30,6 +30,8 @@
 //! input power `V . I`; forces, currents and powers reported for the full
 //! ring (model values divided by the ring fraction), as the recorder does.
 
+pub mod continuation;
+
 use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, DVector};
@@ -181,7 +183,7 @@ pub struct SteadyOptions {
 impl Default for SteadyOptions {
     fn default() -> Self {
         Self {
-            tolerance: 1e-11,
+            tolerance: 1e-10,
             max_iterations: 60,
             difference_step: 1e-7,
             lifted_rotor: false,

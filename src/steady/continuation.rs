@@ -1,0 +1,519 @@
+//! Pseudo-arclength continuation of the steady state in the excitation
+//! frequency or the rotor speed.
+//!
+//! Scaled unknowns `z = x / col` (fixed column scales from the start) and
+//! parameter `mu = lambda / |lambda_end - lambda_start|`; equations scaled by
+//! the magnitudes of their terms at the last converged point. Tangent `t` of
+//! `F(z, mu) = 0` from `[F_z F_mu; t_prev^T] t = [0; 1]`, normalised;
+//! predictor `y + h t`; corrector: chord Newton on `[F; t^T (y - y_pred)]`
+//! with the Jacobian of the last converged point (its forward differences
+//! also give the next tangent). A sign change of `t_mu = d mu / ds` between
+//! two points brackets a turning point; it is located by bisection on the
+//! step length from the earlier point until `|t_mu| <` [`TURNING_TOLERANCE`].
+
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+
+use super::{Eval, OperatingPoint, SteadyError, SteadyLoad, SteadyReport, SteadySolver};
+
+/// `|d mu / ds|` below which a located turning point is accepted.
+pub const TURNING_TOLERANCE: f64 = 1e-6;
+/// Scaled residual at which a corrector stops.
+pub const CORRECTOR_TOLERANCE: f64 = 1e-9;
+
+/// The continuation parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Parameter {
+    FrequencyHz,
+    SpeedRpm,
+}
+
+impl Parameter {
+    pub fn name(self) -> &'static str {
+        match self {
+            Parameter::FrequencyHz => "frequency_hz",
+            Parameter::SpeedRpm => "speed_rpm",
+        }
+    }
+
+    fn apply(self, op: &OperatingPoint, value: f64) -> OperatingPoint {
+        let mut o = *op;
+        match self {
+            Parameter::FrequencyHz => o.frequency_hz = value,
+            Parameter::SpeedRpm => o.load = SteadyLoad::Speed { speed_rpm: value },
+        }
+        o
+    }
+}
+
+/// Settings of a continuation run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContinuationOptions {
+    pub parameter: Parameter,
+    pub start: f64,
+    pub end: f64,
+    /// Largest step: the span divided by `points - 1` (in the scaled arclength).
+    pub points: usize,
+    pub max_steps: usize,
+    pub corrector_iterations: usize,
+}
+
+/// One point of a branch.
+#[derive(Debug, Clone, Serialize)]
+pub struct BranchPoint {
+    pub parameter: f64,
+    /// `d mu / ds` of the unit tangent (scaled parameter per scaled arclength).
+    pub parameter_rate: f64,
+    pub turning_point: bool,
+    pub report: SteadyReport,
+    #[serde(skip)]
+    pub unknowns: Vec<f64>,
+}
+
+/// Where a quasi-static sweep jumps.
+#[derive(Debug, Clone, Serialize)]
+pub struct Jump {
+    pub parameter: f64,
+    pub from_amplitude_m: f64,
+    pub to_amplitude_m: f64,
+    pub from_speed_rpm: f64,
+    pub to_speed_rpm: f64,
+    pub from_torque_nm: f64,
+    pub to_torque_nm: f64,
+}
+
+/// A continuation result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Branch {
+    pub parameter: Parameter,
+    pub points: Vec<BranchPoint>,
+    /// Indices into `points` of the located turning points.
+    pub turning_points: Vec<usize>,
+    pub steps: usize,
+    pub contact_evaluations: usize,
+}
+
+struct Work {
+    row: Vec<f64>,
+    col: Vec<f64>,
+    mu_scale: f64,
+}
+
+impl Branch {
+    /// Parameter ranges `[lo, hi]` of the segments between turning points
+    /// (adjacent segments share their turning point).
+    pub fn segments(&self) -> Vec<(usize, usize)> {
+        let mut cuts = vec![0];
+        cuts.extend(self.turning_points.iter().copied());
+        cuts.push(self.points.len() - 1);
+        cuts.dedup();
+        cuts.windows(2).map(|w| (w[0], w[1])).collect()
+    }
+
+    /// Number of steady states at `value` (branches coexisting there).
+    pub fn coexisting_at(&self, value: f64) -> usize {
+        self.points
+            .windows(2)
+            .filter(|w| {
+                let (a, b) = (w[0].parameter, w[1].parameter);
+                (a - value) * (b - value) < 0.0 || a == value
+            })
+            .count()
+    }
+
+    /// Jumps of a quasi-static sweep in `direction` (-1 down, +1 up): at each
+    /// turning point where the followed segment turns back, the state
+    /// drops onto the other segment that carries on in the sweep direction
+    /// (linear interpolation in the parameter on that segment).
+    pub fn jumps(&self, direction: f64) -> Vec<Jump> {
+        let segs = self.segments();
+        let mut out = Vec::new();
+        for (si, &(a, b)) in segs.iter().enumerate() {
+            let pa = self.points[a].parameter;
+            let pb = self.points[b].parameter;
+            // The followed segment runs in the sweep direction and ends in a turning point.
+            if (pb - pa) * direction <= 0.0 || !self.turning_points.contains(&b) {
+                continue;
+            }
+            let tp = &self.points[b];
+            let v = tp.parameter;
+            for (sj, &(c, d)) in segs.iter().enumerate() {
+                if sj == si || sj + 1 == si || sj == si + 1 {
+                    continue;
+                }
+                let pts = &self.points[c..=d];
+                for w in pts.windows(2) {
+                    let (x0, x1) = (w[0].parameter, w[1].parameter);
+                    if (x0 - v) * (x1 - v) <= 0.0 && x1 != x0 {
+                        let f = (v - x0) / (x1 - x0);
+                        let lerp = |p: f64, q: f64| p + f * (q - p);
+                        out.push(Jump {
+                            parameter: v,
+                            from_amplitude_m: tp.report.operating_amplitude_m,
+                            to_amplitude_m: lerp(
+                                w[0].report.operating_amplitude_m,
+                                w[1].report.operating_amplitude_m,
+                            ),
+                            from_speed_rpm: tp.report.speed_rpm,
+                            to_speed_rpm: lerp(w[0].report.speed_rpm, w[1].report.speed_rpm),
+                            from_torque_nm: tp.report.torque_nm,
+                            to_torque_nm: lerp(w[0].report.torque_nm, w[1].report.torque_nm),
+                        });
+                        break;
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+impl SteadySolver<'_> {
+    fn scaled_residual(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        y: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), SteadyError> {
+        let nu = y.len() - 1;
+        let o = par.apply(op, y[nu] * w.mu_scale);
+        let fr = self.frame(&o)?;
+        let x: Vec<f64> = (0..nu).map(|i| y[i] * w.col[i]).collect();
+        let mut ev = Eval::default();
+        self.evaluate(&fr, &x, &mut ev, true)?;
+        for i in 0..nu {
+            out[i] = ev.r[i] / w.row[i];
+        }
+        Ok(())
+    }
+
+    /// `[F_z F_mu]` by forward differences at `y` (residual `f0`).
+    fn extended_jacobian(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        y: &[f64],
+        f0: &[f64],
+    ) -> Result<DMatrix<f64>, SteadyError> {
+        let n = y.len();
+        let nu = n - 1;
+        let mut jac = DMatrix::zeros(nu, n);
+        let mut yp = y.to_vec();
+        let mut fp = vec![0.0; nu];
+        let h_rel = self.options.difference_step;
+        for j in 0..n {
+            let h = h_rel * y[j].abs().max(1.0);
+            yp[j] = y[j] + h;
+            self.scaled_residual(op, par, w, &yp, &mut fp)?;
+            yp[j] = y[j];
+            for i in 0..nu {
+                jac[(i, j)] = (fp[i] - f0[i]) / h;
+            }
+        }
+        Ok(jac)
+    }
+
+    fn tangent(jac: &DMatrix<f64>, prev: &[f64]) -> Option<Vec<f64>> {
+        let n = jac.ncols();
+        let mut a = DMatrix::zeros(n, n);
+        a.view_mut((0, 0), (n - 1, n)).copy_from(jac);
+        for j in 0..n {
+            a[(n - 1, j)] = prev[j];
+        }
+        let mut b = DVector::zeros(n);
+        b[n - 1] = 1.0;
+        let t = a.lu().solve(&b)?;
+        let norm = t.norm();
+        let mut t: Vec<f64> = t.iter().map(|v| v / norm).collect();
+        let dot: f64 = t.iter().zip(prev).map(|(a, b)| a * b).sum();
+        if dot < 0.0 {
+            t.iter_mut().for_each(|v| *v = -*v);
+        }
+        Some(t)
+    }
+
+    /// Projects the axial balance of the unknowns in scaled `y`.
+    fn project_scaled(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        y: &mut [f64],
+    ) -> Result<(), SteadyError> {
+        let nu = y.len() - 1;
+        let o = par.apply(op, y[nu] * w.mu_scale);
+        let fr = self.frame(&o)?;
+        let mut x: Vec<f64> = (0..nu).map(|i| y[i] * w.col[i]).collect();
+        self.project_axial(&fr, &mut x)?;
+        for i in 0..nu {
+            y[i] = x[i] / w.col[i];
+        }
+        Ok(())
+    }
+
+    /// Corrector from `pred` along the hyperplane normal to `t`; chord
+    /// Jacobian `jac`. Returns the converged point and its iterations.
+    #[allow(clippy::too_many_arguments)]
+    fn correct(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        jac: &DMatrix<f64>,
+        t: &[f64],
+        pred: &[f64],
+        max_it: usize,
+    ) -> Option<(Vec<f64>, usize)> {
+        let n = pred.len();
+        let nu = n - 1;
+        let mut a = DMatrix::zeros(n, n);
+        a.view_mut((0, 0), (nu, n)).copy_from(jac);
+        for j in 0..n {
+            a[(nu, j)] = t[j];
+        }
+        let lu = a.lu();
+        let mut y = pred.to_vec();
+        self.project_scaled(op, par, w, &mut y).ok()?;
+        let mut f = vec![0.0; nu];
+        let mut last = f64::INFINITY;
+        for it in 0..max_it {
+            self.scaled_residual(op, par, w, &y, &mut f).ok()?;
+            let norm = f.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            if std::env::var_os("USM_STEADY_DEBUG").is_some() {
+                let sm = self.trial.summary();
+                eprintln!("  corr {it}: {norm:.3e} mu {:.6} zones {} subzones {} contact {:.4} stick {:.4}", y[nu] * w.mu_scale, sm.zone_count, self.trial.subzones().len(), sm.contact_fraction, sm.stick_fraction);
+            }
+            // Points along the way need not reach the contact solver's noise
+            // floor (~1e-10 near full contact); the end point is re-solved.
+            if norm <= CORRECTOR_TOLERANCE.max(self.options.tolerance) {
+                return Some((y, it));
+            }
+            if !norm.is_finite() || (it > 2 && norm > 0.5 * last) {
+                return None;
+            }
+            last = norm;
+            let mut rhs = DVector::zeros(n);
+            for i in 0..nu {
+                rhs[i] = -f[i];
+            }
+            rhs[nu] = -t
+                .iter()
+                .zip(&y)
+                .zip(pred)
+                .map(|((t, y), p)| t * (y - p))
+                .sum::<f64>();
+            let d = lu.solve(&rhs)?;
+            for i in 0..n {
+                y[i] += d[i];
+            }
+        }
+        None
+    }
+
+    fn branch_point(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        y: &[f64],
+        rate: f64,
+        turning: bool,
+    ) -> Result<BranchPoint, SteadyError> {
+        let nu = y.len() - 1;
+        let value = y[nu] * w.mu_scale;
+        let o = par.apply(op, value);
+        let fr = self.frame(&o)?;
+        let x: Vec<f64> = (0..nu).map(|i| y[i] * w.col[i]).collect();
+        let st = self.finish(&fr, &o, &x, 0)?;
+        Ok(BranchPoint {
+            parameter: value,
+            parameter_rate: rate,
+            turning_point: turning,
+            report: st.report,
+            unknowns: x,
+        })
+    }
+
+    /// Row scales at `y` (the magnitudes of the equations' terms).
+    fn rows_at(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        y: &[f64],
+    ) -> Result<Vec<f64>, SteadyError> {
+        let nu = y.len() - 1;
+        let o = par.apply(op, y[nu] * w.mu_scale);
+        let fr = self.frame(&o)?;
+        let x: Vec<f64> = (0..nu).map(|i| y[i] * w.col[i]).collect();
+        let mut ev = Eval::default();
+        self.evaluate(&fr, &x, &mut ev, true)?;
+        Ok(ev.scale)
+    }
+
+    /// Continues the steady state of `op` in `options.parameter` from
+    /// `start` to `end` (`guess`: unknowns at the start, else solved cold).
+    pub fn continuation(
+        &mut self,
+        op: &OperatingPoint,
+        options: &ContinuationOptions,
+        guess: Option<&[f64]>,
+    ) -> Result<Branch, SteadyError> {
+        let par = options.parameter;
+        let span = options.end - options.start;
+        if !(span.is_finite() && span != 0.0) {
+            return Err(SteadyError::Input {
+                field: par.name(),
+                value: options.end,
+                allowed: "an end different from the start (a finite range A..B)",
+            });
+        }
+        let evals0 = self.evaluations;
+        let op0 = par.apply(op, options.start);
+        let first = self.solve(&op0, guess)?;
+        let fr0 = self.frame(&op0)?;
+        let x0 = first.unknowns.clone();
+        let nu = x0.len();
+        let mut col = self.column_scales(&fr0, &x0);
+        // Fixed for the run: the amplitude may change by orders of magnitude.
+        col.iter_mut().take(nu - 1).for_each(|c| *c = c.max(1e-6));
+        let mu_scale = span.abs();
+        let mut w = Work {
+            row: vec![1.0; nu],
+            col,
+            mu_scale,
+        };
+        let mut y: Vec<f64> = (0..nu).map(|i| x0[i] / w.col[i]).collect();
+        y.push(options.start / mu_scale);
+        w.row = self.rows_at(op, par, &w, &y)?;
+        let mut f = vec![0.0; nu];
+        self.scaled_residual(op, par, &w, &y, &mut f)?;
+        let mut jac = self.extended_jacobian(op, par, &w, &y, &f)?;
+        let mut prev_t = vec![0.0; nu + 1];
+        prev_t[nu] = span.signum();
+        let mut t = Self::tangent(&jac, &prev_t).ok_or_else(|| self.singular(op, &y, &w, par))?;
+        let h_max = 1.0 / (options.points.max(2) - 1) as f64;
+        let mut h = 0.25 * h_max;
+        let mut points = vec![self.branch_point(op, par, &w, &y, t[nu], false)?];
+        let mut turning = Vec::new();
+        let end_mu = options.end / mu_scale;
+        let mut steps = 0;
+        while steps < options.max_steps {
+            steps += 1;
+            let pred: Vec<f64> = y.iter().zip(&t).map(|(y, t)| y + h * t).collect();
+            let Some((yn, its)) =
+                self.correct(op, par, &w, &jac, &t, &pred, options.corrector_iterations)
+            else {
+                h *= 0.5;
+                if h < 1e-7 * h_max {
+                    return Err(SteadyError::NotConverged {
+                        point: self.describe(&par.apply(op, y[nu] * mu_scale)),
+                        residual: f64::NAN,
+                        tolerance: self.options.tolerance,
+                        iterations: steps,
+                        equation: "continuation corrector (step length below 1e-7 of the largest)"
+                            .into(),
+                    });
+                }
+                continue;
+            };
+            // Passed the end: finish exactly there with the parameter fixed.
+            if (yn[nu] - end_mu) * span.signum() > 0.0 {
+                let ope = par.apply(op, options.end);
+                let frac = (end_mu - y[nu]) / (yn[nu] - y[nu]);
+                let xg: Vec<f64> = (0..nu)
+                    .map(|i| (y[i] + frac * (yn[i] - y[i])) * w.col[i])
+                    .collect();
+                let st = self.solve(&ope, Some(&xg))?;
+                points.push(BranchPoint {
+                    parameter: options.end,
+                    parameter_rate: t[nu],
+                    turning_point: false,
+                    report: st.report,
+                    unknowns: st.unknowns,
+                });
+                break;
+            }
+            w.row = self.rows_at(op, par, &w, &yn)?;
+            self.scaled_residual(op, par, &w, &yn, &mut f)?;
+            let jn = self.extended_jacobian(op, par, &w, &yn, &f)?;
+            let tn = Self::tangent(&jn, &t).ok_or_else(|| self.singular(op, &yn, &w, par))?;
+            if tn[nu] * t[nu] < 0.0 {
+                // Turning point between y and yn: bisect on the step from y.
+                let (mut lo, mut hi) = (0.0, h);
+                let (mut tp_y, mut tp_t, mut tp_j) = (yn.clone(), tn.clone(), jn.clone());
+                for _ in 0..40 {
+                    let mid = 0.5 * (lo + hi);
+                    let pm: Vec<f64> = y.iter().zip(&t).map(|(y, t)| y + mid * t).collect();
+                    let Some((ym, _)) = self.correct(
+                        op,
+                        par,
+                        &w,
+                        &jac,
+                        &t,
+                        &pm,
+                        options.corrector_iterations + 10,
+                    ) else {
+                        break;
+                    };
+                    self.scaled_residual(op, par, &w, &ym, &mut f)?;
+                    let jm = self.extended_jacobian(op, par, &w, &ym, &f)?;
+                    let Some(tm) = Self::tangent(&jm, &t) else {
+                        break;
+                    };
+                    let done = tm[nu].abs() < TURNING_TOLERANCE;
+                    if tm[nu] * t[nu] > 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                    (tp_y, tp_t, tp_j) = (ym, tm, jm);
+                    if done {
+                        break;
+                    }
+                }
+                let _ = tp_j;
+                let bp = self.branch_point(op, par, &w, &tp_y, tp_t[nu], true)?;
+                turning.push(points.len());
+                points.push(bp);
+            }
+            points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
+            y = yn;
+            t = tn;
+            jac = jn;
+            prev_t.clone_from(&t);
+            // The parameter advances by at most h_max per step; the arclength
+            // may be longer where the state changes fast (near resonance).
+            let h_cap = h_max / t[nu].abs().max(0.05);
+            h = if its <= 3 {
+                (1.5 * h).min(h_cap)
+            } else if its <= 5 {
+                h.min(h_cap)
+            } else {
+                0.7 * h
+            };
+        }
+        Ok(Branch {
+            parameter: par,
+            points,
+            turning_points: turning,
+            steps,
+            contact_evaluations: self.evaluations - evals0,
+        })
+    }
+
+    fn singular(&self, op: &OperatingPoint, y: &[f64], w: &Work, par: Parameter) -> SteadyError {
+        let nu = y.len() - 1;
+        SteadyError::NotConverged {
+            point: self.describe(&par.apply(op, y[nu] * w.mu_scale)),
+            residual: f64::NAN,
+            tolerance: self.options.tolerance,
+            iterations: 0,
+            equation: "singular extended Jacobian (a branch point)".into(),
+        }
+    }
+}

@@ -11,6 +11,8 @@
 //! two points brackets a turning point; it is located by bisection on the
 //! step length from the earlier point until `|t_mu| <` [`TURNING_TOLERANCE`].
 
+#![allow(clippy::needless_range_loop)] // index arithmetic over scaled vectors reads clearer
+
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 

@@ -1262,13 +1262,14 @@ impl<'m> SteadySolver<'m> {
         })
     }
 
-    /// Scaled residual of every equation at `state` (recomputed with a cold
-    /// contact solve), and the contact solution used.
-    pub fn residuals(&mut self, state: &SteadyState) -> Result<Vec<f64>, SteadyError> {
+    /// Residual of every equation at `state` (recomputed with a cold contact
+    /// solve) and its scale (the sum of the magnitudes of its terms), in
+    /// unknown order (stationary stator coordinates, rotor coordinates, rigid rotor).
+    pub fn residuals(&mut self, state: &SteadyState) -> Result<(Vec<f64>, Vec<f64>), SteadyError> {
         let fr = self.frame(&state.point)?;
         let mut ev = Eval::default();
         self.evaluate(&fr, &state.unknowns, &mut ev, false)?;
-        Ok(ev.r.iter().zip(&ev.scale).map(|(r, s)| r / s).collect())
+        Ok((ev.r, ev.scale))
     }
 
     /// Generalized contact forces of the last converged state: stator, rotor, rigid.

@@ -1,0 +1,168 @@
+//! Steady states with contact on the usr60 operation scenario (48 kHz, 400 V,
+//! smoothed friction), rotor held at 50 rpm (the dragging quadrant there).
+
+mod steady_common;
+
+use steady_common::*;
+use usm::contact::{ContactInputs, ContactSolver};
+use usm::steady::{contact_parameters, SteadyLoad, SteadyOptions, SteadySolver};
+
+const F_HZ: f64 = 48e3;
+const SPEED_RPM: f64 = 50.0;
+
+#[test]
+fn contact_forces_and_residuals_at_the_converged_state() {
+    let model = operation_model();
+    let options = SteadyOptions::default();
+    let mut solver = SteadySolver::new(&model, options).unwrap();
+    let st = solver.solve(&point(&model, F_HZ, SPEED_RPM), None).unwrap();
+    let (fs, fr, fc) = solver.contact_forces();
+
+    // The contact module on the same fields, cold.
+    let mut contact = ContactSolver::new(
+        contact_parameters(&model),
+        options.contact,
+        model
+            .stator_basis
+            .harmonics
+            .max(model.rotor_basis.harmonics),
+    )
+    .unwrap();
+    let mut sol = contact.new_solution();
+    let inputs = ContactInputs {
+        stator_basis: &model.stator_basis,
+        rotor_basis: &model.rotor_basis,
+        stator_q_m: &st.stator_q_m,
+        stator_qdot_m_s: &st.stator_qdot_m_s,
+        rotor_q_m: &st.rotor_q_m,
+        rotor_qdot_m_s: &st.rotor_qdot_m_s,
+        rotor_speed_m_s: st.rotor_speed_m_s,
+        wave_speed_m_s: st.wave_speed_m_s,
+        precompression_m: solver.precompression_m(),
+    };
+    contact.solve_cold(&inputs, &mut sol).unwrap();
+    let scale = sol.normal_resultant();
+    for (a, b) in fs.iter().zip(sol.stator_forces()) {
+        assert!((a - b).abs() <= 1e-12 * scale, "stator {a} vs {b}");
+    }
+    for (a, b) in fr.iter().zip(sol.rotor_forces()) {
+        assert!((a - b).abs() <= 1e-12 * scale, "rotor {a} vs {b}");
+    }
+    assert!((fc - sol.rotor_rigid_force()).abs() <= 1e-12 * scale);
+
+    let (r, s) = solver.residuals(&st).unwrap();
+    for (i, (r, s)) in r.iter().zip(&s).enumerate() {
+        assert!(
+            r.abs() <= 1e-10 * s,
+            "equation {i}: residual {r:e} of scale {s:e}"
+        );
+    }
+    assert!(st.report.residual <= 1e-10);
+    // The axial balance: the contact carries the preload (model strip: times the ring fraction).
+    let frac = model.geometry.ring_fraction;
+    assert!(rel(st.report.normal_force_n * frac, model.model_preload_n) < 1e-8);
+}
+
+/// `P_in = P_out + losses` holds identically for the exact steady state; at
+/// the converged one it is off by `sum_i |qdot_i R_i|` (the velocities times
+/// the equations' residuals: the balance is `qdot . R`), plus rounding.
+#[test]
+fn power_balance_within_the_residual_bound() {
+    let model = operation_model();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let st = solver.solve(&point(&model, F_HZ, SPEED_RPM), None).unwrap();
+    let (r, _) = solver.residuals(&st).unwrap();
+    let frac = model.geometry.ring_fraction;
+    let ns = solver.stator_coordinates().len();
+    let mut bound = 0.0;
+    for (k, &i) in solver.stator_coordinates().iter().enumerate() {
+        bound += (st.stator_qdot_m_s[i] * r[k]).abs();
+    }
+    for (k, &i) in solver.rotor_coordinates().iter().enumerate() {
+        bound += (st.rotor_qdot_m_s[i] * r[ns + k]).abs();
+    }
+    let rep = &st.report;
+    let magnitudes = rep.active_power_w.abs()
+        + rep.output_power_w.abs()
+        + rep.stator_damping_loss_w
+        + rep.rotor_damping_loss_w
+        + rep.slip_loss_w
+        + rep.layer_viscous_zone_loss_w
+        + rep.layer_viscous_free_loss_w;
+    let tol = bound / frac + 1e-12 * magnitudes;
+    assert!(
+        rep.power_balance_residual_w.abs() <= tol,
+        "balance {:e} W, bound {:e} W (input {} W)",
+        rep.power_balance_residual_w,
+        tol,
+        rep.active_power_w
+    );
+    // The bound itself is tight: far below the powers.
+    assert!(tol < 1e-8 * magnitudes);
+}
+
+#[test]
+fn reversed_wave_mirrors_speed_and_torque() {
+    let model = operation_model();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let fwd = solver.solve(&point(&model, F_HZ, SPEED_RPM), None).unwrap();
+    let mut op = point(&model, F_HZ, -SPEED_RPM);
+    op.phase_deg = 180.0;
+    let bwd = solver.solve(&op, None).unwrap();
+    assert_eq!(fwd.wave_direction, -bwd.wave_direction);
+    let (a, b) = (&fwd.report, &bwd.report);
+    assert!(
+        rel(a.torque_nm, -b.torque_nm) < 1e-10,
+        "{} vs {}",
+        a.torque_nm,
+        b.torque_nm
+    );
+    assert!(rel(a.operating_amplitude_m, b.operating_amplitude_m) < 1e-10);
+    assert!(rel(a.active_power_w, b.active_power_w) < 1e-10);
+
+    // Torque mode at the mirrored torques: opposite speeds.
+    let mut tf = fwd.point;
+    tf.load = SteadyLoad::Torque {
+        torque_nm: a.torque_nm,
+    };
+    let mut tb = bwd.point;
+    tb.load = SteadyLoad::Torque {
+        torque_nm: b.torque_nm,
+    };
+    let sf = solver.solve(&tf, Some(&fwd.unknowns)).unwrap();
+    let sb = solver.solve(&tb, Some(&bwd.unknowns)).unwrap();
+    assert!(
+        rel(sf.report.speed_rpm, -sb.report.speed_rpm) < 1e-10,
+        "{} vs {}",
+        sf.report.speed_rpm,
+        sb.report.speed_rpm
+    );
+}
+
+/// Speed mode at 50 rpm gives a torque; torque mode at that torque, started
+/// away from it, gives back 50 rpm.
+#[test]
+fn torque_mode_agrees_with_speed_mode() {
+    let model = operation_model();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let sp = solver.solve(&point(&model, F_HZ, SPEED_RPM), None).unwrap();
+    let mut op = sp.point;
+    op.load = SteadyLoad::Torque {
+        torque_nm: sp.report.torque_nm,
+    };
+    let mut guess = sp.unknowns.clone();
+    let last = guess.len() - 1;
+    guess[last] *= 0.9;
+    let tq = solver.solve(&op, Some(&guess)).unwrap();
+    assert!(
+        rel(tq.report.speed_rpm, SPEED_RPM) < 1e-9,
+        "{} rpm",
+        tq.report.speed_rpm
+    );
+    assert!(
+        rel(
+            tq.report.operating_amplitude_m,
+            sp.report.operating_amplitude_m
+        ) < 1e-9
+    );
+}

@@ -58,9 +58,12 @@ fn contact_forces_and_residuals_at_the_converged_state() {
         );
     }
     assert!(st.report.residual <= 1e-10);
-    // The axial balance: the contact carries the preload (model strip: times the ring fraction).
+    // The axial balance: the contact carries the preload plus the disc
+    // spring's change, K_r00 times the rotor's axial deviation (model strip).
     let frac = model.geometry.ring_fraction;
-    assert!(rel(st.report.normal_force_n * frac, model.model_preload_n) < 1e-8);
+    let expected = model.model_preload_n
+        + model.rotor_matrices.stiffness[(0, 0)] * st.report.rotor_axial_deviation_m;
+    assert!(rel(st.report.normal_force_n * frac, expected) < 1e-10);
 }
 
 /// `P_in = P_out + losses` holds identically for the exact steady state; at

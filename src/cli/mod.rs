@@ -1,6 +1,7 @@
 //! Command-line interface (`usm ...`). Input errors print one line and exit 2.
 
 pub mod plot;
+mod steady;
 
 use std::path::PathBuf;
 
@@ -100,6 +101,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Steady travelling state in the wave frame; speed-torque characteristic, resonance curve.
+    Steady(steady::SteadyArgs),
     /// What a recorded run shows: growing harmonics, beating, squeal,
     /// settling, speed, torque, powers, admittance (verdict block first).
     Analyze {
@@ -352,6 +355,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             Ok(())
         }
+        Command::Steady(args) => steady::run(args),
         Command::Analyze {
             file,
             from,

@@ -484,14 +484,20 @@ impl SteadySolver<'_> {
                 points.push(bp);
             }
             points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
+            // Folded back behind the start by half the range: the branch
+            // does not reach the end (a quasi-static sweep would jump).
+            let back = (yn[nu] - options.start / mu_scale) * span.signum();
             y = yn;
+            if back < -0.5 {
+                break;
+            }
             t = tn;
             jac = jn;
             prev_t.clone_from(&t);
             // The parameter advances by at most h_max per step; the arclength
             // may be longer where the state changes fast (near resonance).
             let h_cap = h_max / t[nu].abs().max(0.05);
-            h = if its <= 3 {
+            h = if its <= 4 {
                 (1.5 * h).min(h_cap)
             } else if its <= 5 {
                 h.min(h_cap)

@@ -1,0 +1,590 @@
+//! `usm steady`: the steady travelling state in the wave frame, its
+//! speed-torque characteristic and its resonance curve.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use plotters::prelude::*;
+
+use super::CliError;
+use crate::model::Model;
+use crate::scenario::Scenario;
+use crate::steady::continuation::{Branch, ContinuationOptions, Jump, Parameter};
+use crate::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadyReport, SteadySolver};
+
+#[derive(Args, Debug)]
+pub(super) struct SteadyArgs {
+    /// Scenario file (default: the built-in usr60 operation scenario,
+    /// scenarios/usr60-operation.toml; its drive and load after the schedule).
+    scenario: Option<PathBuf>,
+    /// Prescribed rotor speed (rpm, positive in the forward wave's driving direction).
+    #[arg(long, conflicts_with = "torque_nm")]
+    speed_rpm: Option<f64>,
+    /// Load torque (N m, full ring, opposing the forward wave's driving direction).
+    #[arg(long)]
+    torque_nm: Option<f64>,
+    /// Excitation frequency (Hz; default: the scenario's).
+    #[arg(long)]
+    frequency_hz: Option<f64>,
+    /// Speed-torque characteristic: continuation in the rotor speed from A to B rpm.
+    #[arg(long, value_name = "A..B", conflicts_with = "sweep_frequency")]
+    sweep_speed: Option<String>,
+    /// Resonance curve: continuation in the excitation frequency from A to B Hz.
+    #[arg(long, value_name = "A..B")]
+    sweep_frequency: Option<String>,
+    /// Report where a quasi-static sweep in this direction jumps (down or up).
+    #[arg(long)]
+    direction: Option<String>,
+    /// Largest parameter step: the range divided by N - 1.
+    #[arg(long, default_value_t = 50)]
+    points: usize,
+    #[arg(long)]
+    json: bool,
+    /// Write the points as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Write SVG and PNG plots into this folder.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Time one steady solve (warm, from a neighbouring point) and a 50-point characteristic.
+    #[arg(long)]
+    bench: bool,
+}
+
+fn parse_range(name: &str, text: &str) -> Result<(f64, f64), CliError> {
+    let bad = || {
+        CliError::Input(format!(
+            "{name} = {text}: expected A..B with finite numbers A != B"
+        ))
+    };
+    let (a, b) = text.split_once("..").ok_or_else(bad)?;
+    let a: f64 = a.trim().parse().map_err(|_| bad())?;
+    let b: f64 = b.trim().parse().map_err(|_| bad())?;
+    if !(a.is_finite() && b.is_finite()) || a == b {
+        return Err(bad());
+    }
+    Ok((a, b))
+}
+
+fn load_model(path: Option<&Path>) -> Result<Model, CliError> {
+    let sc = match path {
+        Some(p) => Scenario::from_file(p),
+        None => Scenario::from_toml_str(
+            include_str!("../../scenarios/usr60-operation.toml"),
+            "built-in usr60-operation",
+        ),
+    }
+    .map_err(super::input)?;
+    Model::build(&sc).map_err(super::input)
+}
+
+fn runtime<E: std::fmt::Display>(e: E) -> CliError {
+    CliError::Runtime(e.to_string())
+}
+
+/// Cold solve the way drivers start a motor: from a frequency 5 kHz above
+/// the target (where the response is small and unique), continued down to
+/// it: the branch a downward sweep reaches. Falls back to Newton from the
+/// free stator's response when the branch folds back before the target.
+fn solve_point(
+    solver: &mut SteadySolver,
+    op: &OperatingPoint,
+) -> Result<crate::steady::SteadyState, CliError> {
+    let o = ContinuationOptions {
+        parameter: Parameter::FrequencyHz,
+        start: op.frequency_hz + 5e3,
+        end: op.frequency_hz,
+        points: 40,
+        max_steps: 4000,
+        corrector_iterations: 8,
+    };
+    if let Ok(b) = solver.continuation(op, &o, None) {
+        let last = b.points.last().expect("a branch has points");
+        if last.parameter == op.frequency_hz {
+            return solver.solve(op, Some(&last.unknowns)).map_err(runtime);
+        }
+    }
+    solver.solve(op, None).map_err(runtime)
+}
+
+#[derive(serde::Serialize)]
+struct SweepOutput<'a> {
+    parameter: &'static str,
+    direction: Option<&'a str>,
+    turning_points: Vec<f64>,
+    jumps: Vec<Jump>,
+    steps: usize,
+    contact_evaluations: usize,
+    points: Vec<(f64, bool, &'a SteadyReport)>,
+}
+
+pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
+    let model = load_model(args.scenario.as_deref())?;
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    if let Some(f) = args.frequency_hz {
+        op.frequency_hz = f;
+    }
+    if let Some(v) = args.speed_rpm {
+        op.load = SteadyLoad::Speed { speed_rpm: v };
+    }
+    if let Some(t) = args.torque_nm {
+        op.load = SteadyLoad::Torque { torque_nm: t };
+    }
+    op.validate().map_err(super::input)?;
+    if args.points < 2 {
+        return Err(CliError::Input(format!(
+            "--points = {}: must be at least 2",
+            args.points
+        )));
+    }
+    let direction = match args.direction.as_deref() {
+        None => None,
+        Some("down") => Some(-1.0),
+        Some("up") => Some(1.0),
+        Some(d) => {
+            return Err(CliError::Input(format!(
+                "--direction = {d}: allowed down or up"
+            )))
+        }
+    };
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).map_err(super::input)?;
+    if args.bench {
+        return bench(&mut solver, &op);
+    }
+    let sweep = match (&args.sweep_speed, &args.sweep_frequency) {
+        (Some(s), _) => Some((Parameter::SpeedRpm, parse_range("--sweep-speed", s)?)),
+        (None, Some(s)) => Some((Parameter::FrequencyHz, parse_range("--sweep-frequency", s)?)),
+        _ => None,
+    };
+    let Some((parameter, (a, b))) = sweep else {
+        let st = solve_point(&mut solver, &op)?;
+        if let Some(csv) = &args.csv {
+            write_csv(csv, &[(0.0, false, &st.report)], "point")?;
+        }
+        super::emit(args.json, &st.report, || point_text(&st.report));
+        return Ok(());
+    };
+    // Start the sweep from a solved point (its start), found as a single point is.
+    let mut start_op = op;
+    match parameter {
+        Parameter::FrequencyHz => start_op.frequency_hz = a,
+        Parameter::SpeedRpm => start_op.load = SteadyLoad::Speed { speed_rpm: a },
+    }
+    let start = solve_point(&mut solver, &start_op)?;
+    let o = ContinuationOptions {
+        parameter,
+        start: a,
+        end: b,
+        points: args.points,
+        max_steps: 100 * args.points,
+        corrector_iterations: 8,
+    };
+    let branch = solver
+        .continuation(&start_op, &o, Some(&start.unknowns))
+        .map_err(runtime)?;
+    let jumps = direction.map(|d| branch.jumps(d)).unwrap_or_default();
+    let out = SweepOutput {
+        parameter: parameter.name(),
+        direction: args.direction.as_deref(),
+        turning_points: branch
+            .turning_points
+            .iter()
+            .map(|&i| branch.points[i].parameter)
+            .collect(),
+        jumps,
+        steps: branch.steps,
+        contact_evaluations: branch.contact_evaluations,
+        points: branch
+            .points
+            .iter()
+            .map(|p| (p.parameter, p.turning_point, &p.report))
+            .collect(),
+    };
+    if let Some(csv) = &args.csv {
+        write_csv(csv, &out.points, parameter.name())?;
+    }
+    if let Some(dir) = &args.plot {
+        for f in plot_branch(&branch, dir)? {
+            if !args.json {
+                println!("wrote {}", f.display());
+            }
+        }
+    }
+    super::emit(args.json, &out, || sweep_text(&out));
+    Ok(())
+}
+
+fn point_text(r: &SteadyReport) -> String {
+    let mut s = format!(
+        "Steady travelling state at {:.1} Hz (wave speed {:.2} m/s), full ring\n\
+         speed             {:12.4} rpm\n\
+         load torque       {:12.5} N m\n\
+         operating wave    {:12.5} um, {:8.3} deg behind its forcing\n\
+         rotor axial       {:12.5e} m (deviation from static {:.4e} m)\n\
+         current A         {:12.5} A, {:8.3} deg lead, Y = {:.4e} {:+.4e} i S\n\
+         current B         {:12.5} A, {:8.3} deg lead\n\
+         active / reactive {:12.5} W, {:.5} var\n\
+         output power      {:12.5} W, efficiency {:.4}\n\
+         losses            stator {:.5} W, rotor {:.5} W, slip {:.5} W, layer {:.5} + {:.5} W\n\
+         balance residual  {:12.3e} W\n\
+         normal force      {:12.4} N, contact {:.4}, stick {:.4}, {} zones\n\
+         Newton            {} iterations, residual {:.2e}, {} contact evaluations\n",
+        r.frequency_hz,
+        r.wave_speed_m_s,
+        r.speed_rpm,
+        r.torque_nm,
+        r.operating_amplitude_m * 1e6,
+        -r.operating_phase_deg,
+        r.rotor_axial_position_m,
+        r.rotor_axial_deviation_m,
+        r.current_a.amplitude_a,
+        r.current_a.phase_deg,
+        r.current_a.admittance_re_s,
+        r.current_a.admittance_im_s,
+        r.current_b.amplitude_a,
+        r.current_b.phase_deg,
+        r.active_power_w,
+        r.reactive_power_var,
+        r.output_power_w,
+        r.efficiency,
+        r.stator_damping_loss_w,
+        r.rotor_damping_loss_w,
+        r.slip_loss_w,
+        r.layer_viscous_zone_loss_w,
+        r.layer_viscous_free_loss_w,
+        r.power_balance_residual_w,
+        r.normal_force_n,
+        r.contact_fraction,
+        r.stick_fraction,
+        r.zones.len(),
+        r.newton_iterations,
+        r.residual,
+        r.contact_evaluations
+    );
+    s.push_str("harmonics (stator, rotor) um:");
+    for (a, b) in r.stator_harmonics.iter().zip(&r.rotor_harmonics) {
+        s.push_str(&format!(
+            " {}: {:.4e}, {:.4e};",
+            a.harmonic,
+            a.amplitude_m * 1e6,
+            b.amplitude_m * 1e6
+        ));
+    }
+    s.push('\n');
+    s
+}
+
+fn sweep_text(o: &SweepOutput) -> String {
+    let mut s = format!(
+        "Continuation in {} ({} steps, {} contact evaluations)\n{:>12}  {:>10}  {:>10}  {:>10}  {:>10}  {:>10}  {:>8}\n",
+        o.parameter,
+        o.steps,
+        o.contact_evaluations,
+        o.parameter,
+        "speed rpm",
+        "torque Nm",
+        "amp um",
+        "P_in W",
+        "P_out W",
+        "contact"
+    );
+    for (p, tp, r) in &o.points {
+        s.push_str(&format!(
+            "{:>12.4}  {:>10.4}  {:>10.5}  {:>10.5}  {:>10.4}  {:>10.4}  {:>8.4}{}\n",
+            p,
+            r.speed_rpm,
+            r.torque_nm,
+            r.operating_amplitude_m * 1e6,
+            r.active_power_w,
+            r.output_power_w,
+            r.contact_fraction,
+            if *tp { "  turning point" } else { "" }
+        ));
+    }
+    if o.turning_points.is_empty() {
+        s.push_str("no turning point on this range\n");
+    } else {
+        s.push_str(&format!("turning points at {:?}\n", o.turning_points));
+    }
+    if let Some(d) = o.direction {
+        if o.jumps.is_empty() {
+            s.push_str(&format!(
+                "a quasi-static sweep {d} does not jump on this range\n"
+            ));
+        }
+        for j in &o.jumps {
+            s.push_str(&format!(
+                "sweep {d}: jumps at {:.4} from {:.5} um / {:.4} rpm / {:.5} N m to {:.5} um / {:.4} rpm / {:.5} N m\n",
+                j.parameter,
+                j.from_amplitude_m * 1e6,
+                j.from_speed_rpm,
+                j.from_torque_nm,
+                j.to_amplitude_m * 1e6,
+                j.to_speed_rpm,
+                j.to_torque_nm
+            ));
+        }
+    }
+    s
+}
+
+fn write_csv(
+    path: &Path,
+    points: &[(f64, bool, &SteadyReport)],
+    name: &str,
+) -> Result<(), CliError> {
+    let mut s = format!(
+        "{name},turning_point,frequency_hz,speed_rpm,torque_nm,operating_amplitude_m,operating_phase_deg,rotor_axial_position_m,current_a_a,current_a_phase_deg,current_b_a,active_power_w,reactive_power_var,output_power_w,efficiency,stator_damping_loss_w,rotor_damping_loss_w,slip_loss_w,layer_viscous_zone_loss_w,layer_viscous_free_loss_w,normal_force_n,contact_fraction,stick_fraction,zones,residual\n"
+    );
+    for (p, tp, r) in points {
+        s.push_str(&format!(
+            "{p},{tp},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.frequency_hz,
+            r.speed_rpm,
+            r.torque_nm,
+            r.operating_amplitude_m,
+            r.operating_phase_deg,
+            r.rotor_axial_position_m,
+            r.current_a.amplitude_a,
+            r.current_a.phase_deg,
+            r.current_b.amplitude_a,
+            r.active_power_w,
+            r.reactive_power_var,
+            r.output_power_w,
+            r.efficiency,
+            r.stator_damping_loss_w,
+            r.rotor_damping_loss_w,
+            r.slip_loss_w,
+            r.layer_viscous_zone_loss_w,
+            r.layer_viscous_free_loss_w,
+            r.normal_force_n,
+            r.contact_fraction,
+            r.stick_fraction,
+            r.zones.len(),
+            r.residual
+        ));
+    }
+    std::fs::write(path, s)
+        .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", path.display())))
+}
+
+/// File stem, title, x label, y label, points.
+type FigureSpec = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    Vec<(f64, f64)>,
+);
+
+/// Plots of a branch: the characteristic (torque over speed) or the resonance
+/// curve (amplitude and speed over frequency), turning points marked. No
+/// stability is computed yet, so the whole branch is drawn alike.
+fn plot_branch(branch: &Branch, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
+    let pts = &branch.points;
+    let figs: Vec<FigureSpec> = match branch.parameter {
+        Parameter::SpeedRpm => vec![
+            (
+                "characteristic",
+                "Speed-torque characteristic (steady, wave frame)",
+                "load torque [N m]",
+                "speed [rpm]",
+                pts.iter()
+                    .map(|p| (p.report.torque_nm, p.report.speed_rpm))
+                    .collect(),
+            ),
+            (
+                "characteristic-amplitude",
+                "Operating amplitude along the characteristic",
+                "speed [rpm]",
+                "amplitude [um]",
+                pts.iter()
+                    .map(|p| (p.report.speed_rpm, p.report.operating_amplitude_m * 1e6))
+                    .collect(),
+            ),
+        ],
+        Parameter::FrequencyHz => vec![
+            (
+                "resonance-amplitude",
+                "Resonance curve: operating amplitude",
+                "frequency [kHz]",
+                "amplitude [um]",
+                pts.iter()
+                    .map(|p| (p.parameter * 1e-3, p.report.operating_amplitude_m * 1e6))
+                    .collect(),
+            ),
+            (
+                "resonance-speed",
+                "Resonance curve: rotor speed",
+                "frequency [kHz]",
+                "speed [rpm]",
+                pts.iter()
+                    .map(|p| (p.parameter * 1e-3, p.report.speed_rpm))
+                    .collect(),
+            ),
+        ],
+    };
+    let marks: Vec<usize> = branch.turning_points.clone();
+    let mut written = Vec::new();
+    for (file, title, xl, yl, data) in figs {
+        let svg = dir.join(format!("{file}.svg"));
+        draw(
+            SVGBackend::new(&svg, (900, 480)).into_drawing_area(),
+            title,
+            xl,
+            yl,
+            &data,
+            &marks,
+        )
+        .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", svg.display())))?;
+        written.push(svg);
+        let png = dir.join(format!("{file}.png"));
+        draw(
+            BitMapBackend::new(&png, (900, 480)).into_drawing_area(),
+            title,
+            xl,
+            yl,
+            &data,
+            &marks,
+        )
+        .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", png.display())))?;
+        written.push(png);
+    }
+    Ok(written)
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    data: &[(f64, f64)],
+    marks: &[usize],
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in data {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        y1 = y0 + 1.0;
+    }
+    let (px, py) = (0.03 * (x1 - x0), 0.05 * (y1 - y0));
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(data.iter().copied(), BLUE.stroke_width(2)))?
+        .label("steady branch (stability not computed)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+    chart
+        .draw_series(
+            marks
+                .iter()
+                .filter_map(|&i| data.get(i))
+                .map(|&p| Circle::new(p, 5, RED.filled())),
+        )?
+        .label("turning point")
+        .legend(|(x, y)| Circle::new((x + 8, y), 4, RED.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// `--bench`: one warm steady solve (from the neighbouring point of a
+/// characteristic, as a continuation step uses it) and a 50-point
+/// speed characteristic, on this thread.
+fn bench(solver: &mut SteadySolver, op: &OperatingPoint) -> Result<(), CliError> {
+    use std::time::Instant;
+    let st = solve_point(solver, op)?;
+    let speed = st.report.speed_rpm;
+    // Single solve from a neighbour 1 rpm away, timed over repeats.
+    let mut near = st.point;
+    near.load = SteadyLoad::Speed {
+        speed_rpm: speed + 1.0,
+    };
+    let neighbour = solver.solve(&near, Some(&st.unknowns)).map_err(runtime)?;
+    let mut target = st.point;
+    target.load = SteadyLoad::Speed { speed_rpm: speed };
+    let repeats = 10;
+    let mut times = Vec::new();
+    for _ in 0..repeats {
+        let t0 = Instant::now();
+        solver
+            .solve(&target, Some(&neighbour.unknowns))
+            .map_err(runtime)?;
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    let t0 = Instant::now();
+    let cold = solver.solve(&target, None);
+    let cold_s = t0.elapsed().as_secs_f64();
+    // Characteristic: 50 points from 1.2x the operating speed down to -0.2x.
+    let o = ContinuationOptions {
+        parameter: Parameter::SpeedRpm,
+        start: speed,
+        end: -0.2 * speed.abs().max(1.0),
+        points: 50,
+        max_steps: 5000,
+        corrector_iterations: 8,
+    };
+    let t1 = Instant::now();
+    let branch = solver
+        .continuation(&target, &o, Some(&st.unknowns))
+        .map_err(runtime)?;
+    let char_s = t1.elapsed().as_secs_f64();
+    println!(
+        "steady solve (warm, 1 rpm away): median {:.2} ms, min {:.2} ms over {repeats}",
+        times[repeats / 2] * 1e3,
+        times[0] * 1e3
+    );
+    match cold {
+        Ok(c) => println!(
+            "steady solve (cold guess): {:.2} ms, {} Newton iterations",
+            cold_s * 1e3,
+            c.report.newton_iterations
+        ),
+        Err(e) => println!(
+            "steady solve (cold guess): no convergence in {:.2} ms ({e})",
+            cold_s * 1e3
+        ),
+    }
+    println!(
+        "characteristic {:.2} .. {:.2} rpm: {} points, {} steps, {} contact evaluations, {:.3} s",
+        speed,
+        o.end,
+        branch.points.len(),
+        branch.steps,
+        branch.contact_evaluations,
+        char_s
+    );
+    Ok(())
+}

@@ -96,7 +96,7 @@ fn solve_point(
         end: op.frequency_hz,
         points: 40,
         max_steps: 4000,
-        corrector_iterations: 8,
+        corrector_iterations: 15,
     };
     if let Ok(b) = solver.continuation(op, &o, None) {
         let last = b.points.last().expect("a branch has points");
@@ -177,7 +177,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         end: b,
         points: args.points,
         max_steps: 100 * args.points,
-        corrector_iterations: 8,
+        corrector_iterations: 15,
     };
     let branch = solver
         .continuation(&start_op, &o, Some(&start.unknowns))
@@ -554,7 +554,7 @@ fn bench(solver: &mut SteadySolver, op: &OperatingPoint) -> Result<(), CliError>
         end: -0.2 * speed.abs().max(1.0),
         points: 50,
         max_steps: 5000,
-        corrector_iterations: 8,
+        corrector_iterations: 15,
     };
     let t1 = Instant::now();
     let branch = solver

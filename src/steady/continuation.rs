@@ -294,7 +294,7 @@ impl SteadySolver<'_> {
             if norm <= CORRECTOR_TOLERANCE.max(self.options.tolerance) {
                 return Some((y, it));
             }
-            if !norm.is_finite() || (it > 2 && norm > 0.5 * last) {
+            if !norm.is_finite() || (it > 2 && norm > 0.8 * last) {
                 return None;
             }
             last = norm;
@@ -497,9 +497,11 @@ impl SteadySolver<'_> {
             // The parameter advances by at most h_max per step; the arclength
             // may be longer where the state changes fast (near resonance).
             let h_cap = h_max / t[nu].abs().max(0.05);
-            h = if its <= 4 {
+            // Chord iterations cost one evaluation each, a Jacobian ~25:
+            // long steps with more chord iterations are cheaper.
+            h = if its <= 6 {
                 (1.5 * h).min(h_cap)
-            } else if its <= 5 {
+            } else if its <= 10 {
                 h.min(h_cap)
             } else {
                 0.7 * h

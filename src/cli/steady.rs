@@ -97,6 +97,7 @@ fn solve_point(
         points: 40,
         max_steps: 4000,
         corrector_iterations: 15,
+        max_turning_points: 0,
     };
     if let Ok(b) = solver.continuation(op, &o, None) {
         let last = b.points.last().expect("a branch has points");
@@ -164,13 +165,49 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         super::emit(args.json, &st.report, || point_text(&st.report));
         return Ok(());
     };
-    // Start the sweep from a solved point (its start), found as a single point is.
+    // The start of the sweep: a frequency sweep starts at A found as a single
+    // point is (swept down from above); a speed sweep continues the
+    // scenario's point in speed to A first.
     let mut start_op = op;
-    match parameter {
-        Parameter::FrequencyHz => start_op.frequency_hz = a,
-        Parameter::SpeedRpm => start_op.load = SteadyLoad::Speed { speed_rpm: a },
-    }
-    let start = solve_point(&mut solver, &start_op)?;
+    let start = match parameter {
+        Parameter::FrequencyHz => {
+            start_op.frequency_hz = a;
+            solve_point(&mut solver, &start_op)?
+        }
+        Parameter::SpeedRpm => {
+            let st = solve_point(&mut solver, &op)?;
+            start_op.load = SteadyLoad::Speed {
+                speed_rpm: st.report.speed_rpm,
+            };
+            if st.report.speed_rpm == a {
+                st
+            } else {
+                let to_a = ContinuationOptions {
+                    parameter,
+                    start: st.report.speed_rpm,
+                    end: a,
+                    points: args.points,
+                    max_steps: 100 * args.points,
+                    corrector_iterations: 15,
+                    max_turning_points: 0,
+                };
+                let b = solver
+                    .continuation(&start_op, &to_a, Some(&st.unknowns))
+                    .map_err(runtime)?;
+                let last = b.points.last().expect("a branch has points");
+                if last.parameter != a {
+                    return Err(CliError::Runtime(format!(
+                        "the branch through the scenario's point folds back at {:.4} rpm before the sweep start {a} rpm",
+                        last.parameter
+                    )));
+                }
+                start_op.load = SteadyLoad::Speed { speed_rpm: a };
+                solver
+                    .solve(&start_op, Some(&last.unknowns))
+                    .map_err(runtime)?
+            }
+        }
+    };
     let o = ContinuationOptions {
         parameter,
         start: a,
@@ -178,6 +215,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         points: args.points,
         max_steps: 100 * args.points,
         corrector_iterations: 15,
+        max_turning_points: 0,
     };
     let branch = solver
         .continuation(&start_op, &o, Some(&start.unknowns))
@@ -312,7 +350,16 @@ fn sweep_text(o: &SweepOutput) -> String {
                 "a quasi-static sweep {d} does not jump on this range\n"
             ));
         }
-        for j in &o.jumps {
+        for j in o.jumps.iter().filter(|j| !j.landing_found) {
+            s.push_str(&format!(
+                "sweep {d}: the branch turns back at {:.4} ({:.5} um / {:.4} rpm / {:.5} N m); the state jumps to a branch this run did not reach\n",
+                j.parameter,
+                j.from_amplitude_m * 1e6,
+                j.from_speed_rpm,
+                j.from_torque_nm
+            ));
+        }
+        for j in o.jumps.iter().filter(|j| j.landing_found) {
             s.push_str(&format!(
                 "sweep {d}: jumps at {:.4} from {:.5} um / {:.4} rpm / {:.5} N m to {:.5} um / {:.4} rpm / {:.5} N m\n",
                 j.parameter,
@@ -555,6 +602,7 @@ fn bench(solver: &mut SteadySolver, op: &OperatingPoint) -> Result<(), CliError>
         points: 50,
         max_steps: 5000,
         corrector_iterations: 15,
+        max_turning_points: 0,
     };
     let t1 = Instant::now();
     let branch = solver

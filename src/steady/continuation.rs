@@ -59,6 +59,8 @@ pub struct ContinuationOptions {
     pub points: usize,
     pub max_steps: usize,
     pub corrector_iterations: usize,
+    /// Stop after this many located turning points (0: no limit).
+    pub max_turning_points: usize,
 }
 
 /// One point of a branch.
@@ -83,6 +85,10 @@ pub struct Jump {
     pub to_speed_rpm: f64,
     pub from_torque_nm: f64,
     pub to_torque_nm: f64,
+    /// False when no computed segment carries on past the turning point in
+    /// the sweep direction (the state jumps to a branch this run did not
+    /// reach; the `to_` values are then NaN).
+    pub landing_found: bool,
 }
 
 /// A continuation result.
@@ -140,6 +146,7 @@ impl Branch {
             }
             let tp = &self.points[b];
             let v = tp.parameter;
+            let before = out.len();
             for (sj, &(c, d)) in segs.iter().enumerate() {
                 if sj == si || sj + 1 == si || sj == si + 1 {
                     continue;
@@ -161,10 +168,23 @@ impl Branch {
                             to_speed_rpm: lerp(w[0].report.speed_rpm, w[1].report.speed_rpm),
                             from_torque_nm: tp.report.torque_nm,
                             to_torque_nm: lerp(w[0].report.torque_nm, w[1].report.torque_nm),
+                            landing_found: true,
                         });
                         break;
                     }
                 }
+            }
+            if out.len() == before {
+                out.push(Jump {
+                    parameter: v,
+                    from_amplitude_m: tp.report.operating_amplitude_m,
+                    to_amplitude_m: f64::NAN,
+                    from_speed_rpm: tp.report.speed_rpm,
+                    to_speed_rpm: f64::NAN,
+                    from_torque_nm: tp.report.torque_nm,
+                    to_torque_nm: f64::NAN,
+                    landing_found: false,
+                });
             }
         }
         out
@@ -482,6 +502,10 @@ impl SteadySolver<'_> {
                 let bp = self.branch_point(op, par, &w, &tp_y, tp_t[nu], true)?;
                 turning.push(points.len());
                 points.push(bp);
+                if options.max_turning_points > 0 && turning.len() >= options.max_turning_points {
+                    points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
+                    break;
+                }
             }
             points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
             // Folded back behind the start by half the range: the branch

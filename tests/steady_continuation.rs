@@ -32,9 +32,7 @@ fn check_turning_points(b: &usm::steady::continuation::Branch) {
 /// The resonance curve swept down from 49 kHz (where Newton from the free
 /// response converges) turns back at the lower end of the hysteresis (near
 /// 39.2 kHz, 15 um: a sweep down jumps there to the stalled lower branch).
-/// About a minute: ignored by default.
 #[test]
-#[ignore]
 fn frequency_continuation_locates_the_turning_point() {
     let model = operation_model();
     let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
@@ -57,8 +55,12 @@ fn frequency_continuation_locates_the_turning_point() {
         b.points[b.turning_points[0]].report.operating_amplitude_m * 1e6
     );
     assert!(tp > 38e3 && tp < 44e3, "turning point at {tp} Hz");
-    // Two states on this branch just above the turning point, none below.
-    assert!(b.coexisting_at(tp + 1.0) >= 2);
+    // Two states on this branch just above the turning point (between it and
+    // the point after it), none below.
+    let i = b.turning_points[0];
+    let above = 0.5 * (tp + b.points[i + 1].parameter.min(b.points[i - 1].parameter));
+    assert!(above > tp);
+    assert!(b.coexisting_at(above) >= 2);
     assert_eq!(b.coexisting_at(tp - 1.0), 0);
     // A sweep down leaves the branch there.
     assert!(b

@@ -79,19 +79,7 @@ fn speed_characteristic_agrees_with_torque_mode() {
     let model = operation_model();
     let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
     let op = OperatingPoint::from_scenario(&model.scenario);
-    let down = ContinuationOptions {
-        parameter: Parameter::FrequencyHz,
-        start: op.frequency_hz + 5e3,
-        end: op.frequency_hz,
-        points: 40,
-        max_steps: 4000,
-        corrector_iterations: 15,
-        max_turning_points: 0,
-    };
-    let b = solver.continuation(&op, &down, None).unwrap();
-    let last = b.points.last().unwrap();
-    assert_eq!(last.parameter, op.frequency_hz);
-    let st = solver.solve(&op, Some(&last.unknowns)).unwrap();
+    let st = solver.solve_swept_down(&op, 5e3).unwrap();
     let speed = st.report.speed_rpm;
     assert!(speed > 0.0, "the operating point turns: {speed} rpm");
 

@@ -82,30 +82,12 @@ fn runtime<E: std::fmt::Display>(e: E) -> CliError {
     CliError::Runtime(e.to_string())
 }
 
-/// Cold solve the way drivers start a motor: from a frequency 5 kHz above
-/// the target (where the response is small and unique), continued down to
-/// it: the branch a downward sweep reaches. Falls back to Newton from the
-/// free stator's response when the branch folds back before the target.
+/// Cold start: swept down from 5 kHz above (see `SteadySolver::solve_swept_down`).
 fn solve_point(
     solver: &mut SteadySolver,
     op: &OperatingPoint,
 ) -> Result<crate::steady::SteadyState, CliError> {
-    let o = ContinuationOptions {
-        parameter: Parameter::FrequencyHz,
-        start: op.frequency_hz + 5e3,
-        end: op.frequency_hz,
-        points: 40,
-        max_steps: 4000,
-        corrector_iterations: 15,
-        max_turning_points: 0,
-    };
-    if let Ok(b) = solver.continuation(op, &o, None) {
-        let last = b.points.last().expect("a branch has points");
-        if last.parameter == op.frequency_hz {
-            return solver.solve(op, Some(&last.unknowns)).map_err(runtime);
-        }
-    }
-    solver.solve(op, None).map_err(runtime)
+    solver.solve_swept_down(op, 5e3).map_err(runtime)
 }
 
 #[derive(serde::Serialize)]

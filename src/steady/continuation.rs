@@ -305,10 +305,6 @@ impl SteadySolver<'_> {
         for it in 0..max_it {
             self.scaled_residual(op, par, w, &y, &mut f).ok()?;
             let norm = f.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            if std::env::var_os("USM_STEADY_DEBUG").is_some() {
-                let sm = self.trial.summary();
-                eprintln!("  corr {it}: {norm:.3e} mu {:.6} zones {} subzones {} contact {:.4} stick {:.4}", y[nu] * w.mu_scale, sm.zone_count, self.trial.subzones().len(), sm.contact_fraction, sm.stick_fraction);
-            }
             // Points along the way need not reach the contact solver's noise
             // floor (~1e-10 near full contact); the end point is re-solved.
             if norm <= CORRECTOR_TOLERANCE.max(self.options.tolerance) {
@@ -538,6 +534,35 @@ impl SteadySolver<'_> {
             steps,
             contact_evaluations: self.evaluations - evals0,
         })
+    }
+
+    /// The steady state at `op` reached the way drivers start a motor: solved
+    /// `above_hz` above the target frequency (where the response is small
+    /// and Newton from the free stator's response converges) and continued
+    /// down to it, the branch a downward quasi-static sweep reaches. Falls
+    /// back to Newton from the free response when that branch folds back
+    /// before the target.
+    pub fn solve_swept_down(
+        &mut self,
+        op: &OperatingPoint,
+        above_hz: f64,
+    ) -> Result<super::SteadyState, SteadyError> {
+        let o = ContinuationOptions {
+            parameter: Parameter::FrequencyHz,
+            start: op.frequency_hz + above_hz,
+            end: op.frequency_hz,
+            points: 40,
+            max_steps: 4000,
+            corrector_iterations: 15,
+            max_turning_points: 0,
+        };
+        if let Ok(b) = self.continuation(op, &o, None) {
+            let last = b.points.last().expect("a branch has points");
+            if last.parameter == op.frequency_hz {
+                return self.solve(op, Some(&last.unknowns));
+            }
+        }
+        self.solve(op, None)
     }
 
     fn singular(&self, op: &OperatingPoint, y: &[f64], w: &Work, par: Parameter) -> SteadyError {

@@ -169,3 +169,38 @@ fn torque_mode_agrees_with_speed_mode() {
         ) < 1e-9
     );
 }
+
+/// The steady state is periodic over one wavelength: the motor modelled on
+/// one wavelength with harmonics 1..5 carries exactly the stationary
+/// harmonics 3, 6, .., 15 of the three-wave model, and every modal quantity
+/// scales with the length like the ring fraction. Full-ring outputs agree
+/// to the Newton tolerance.
+#[test]
+fn one_wavelength_model_gives_the_same_steady_state() {
+    let three = operation_model();
+    let one = one_wave_model();
+    let mut s3 = SteadySolver::new(&three, SteadyOptions::default()).unwrap();
+    let mut s1 = SteadySolver::new(&one, SteadyOptions::default()).unwrap();
+    let a = s3
+        .solve(&point(&three, F_HZ, SPEED_RPM), None)
+        .unwrap()
+        .report;
+    let b = s1
+        .solve(&point(&one, F_HZ, SPEED_RPM), None)
+        .unwrap()
+        .report;
+    for (name, x, y) in [
+        ("torque", a.torque_nm, b.torque_nm),
+        (
+            "amplitude",
+            a.operating_amplitude_m,
+            b.operating_amplitude_m,
+        ),
+        ("current", a.current_a.amplitude_a, b.current_a.amplitude_a),
+        ("input power", a.active_power_w, b.active_power_w),
+        ("slip loss", a.slip_loss_w, b.slip_loss_w),
+        ("normal force", a.normal_force_n, b.normal_force_n),
+    ] {
+        assert!(rel(x, y) < 1e-8, "{name}: {x} vs {y}");
+    }
+}

@@ -305,6 +305,7 @@ pub struct SteadyReport {
     /// Zones at wave-frame time 0 (model coordinates).
     pub zones: Vec<ZoneReport>,
     pub newton_iterations: usize,
+    /// Contact evaluations of this solver so far (a cold start's sweep included).
     pub contact_evaluations: usize,
     /// Largest scaled residual at the returned state.
     pub residual: f64,
@@ -1145,20 +1146,12 @@ impl<'m> SteadySolver<'m> {
             // Y = I / V = I conj(V) / |V|^2
             let y_re = (i_re * v_re + i_im * v_im) / v2;
             let y_im = (i_im * v_re - i_re * v_im) / v2;
+            // Lead of the current over the voltage, wrapped to (-180, 180].
+            let lead = (i_im.atan2(i_re) - v_im.atan2(v_re)).to_degrees();
+            let lead = 180.0 - (180.0 - lead).rem_euclid(360.0);
             CurrentPhasor {
                 amplitude_a: i_re.hypot(i_im),
-                phase_deg: (i_im.atan2(i_re) - v_im.atan2(v_re))
-                    .to_degrees()
-                    .rem_euclid(360.0)
-                    - if (i_im.atan2(i_re) - v_im.atan2(v_re))
-                        .to_degrees()
-                        .rem_euclid(360.0)
-                        > 180.0
-                    {
-                        360.0
-                    } else {
-                        0.0
-                    },
+                phase_deg: lead,
                 admittance_re_s: y_re,
                 admittance_im_s: y_im,
                 active_power_w: s_re,

@@ -607,12 +607,20 @@ fn bench(solver: &mut SteadySolver, op: &OperatingPoint) -> Result<(), CliError>
             cold_s * 1e3
         ),
     }
+    let lowest = branch
+        .points
+        .iter()
+        .map(|p| p.parameter)
+        .fold(f64::INFINITY, f64::min);
     println!(
-        "characteristic {:.2} .. {:.2} rpm: {} points, {} steps, {} contact evaluations, {:.3} s",
+        "characteristic from {:.2} rpm towards {:.2} rpm (points = 50): {} points, {} steps, {} turning points, lowest speed {:.2} rpm, ends at {:.2} rpm, {} contact evaluations, {:.3} s",
         speed,
         o.end,
         branch.points.len(),
         branch.steps,
+        branch.turning_points.len(),
+        lowest,
+        branch.points.last().map_or(f64::NAN, |p| p.parameter),
         branch.contact_evaluations,
         char_s
     );

@@ -204,3 +204,131 @@ fn one_wavelength_model_gives_the_same_steady_state() {
         assert!(rel(x, y) < 1e-8, "{name}: {x} vs {y}");
     }
 }
+
+/// The operating point (41 kHz, 0.1 N m, reached by sweeping down from
+/// 46 kHz): three zones over 14 % of the length, where the zone edges, the
+/// free relaxation and the layer's viscous losses all act (the 48 kHz state
+/// above is in full contact). The same checks: contact forces equal the
+/// contact module's, residuals, power balance within its bound; and the
+/// mirror: the state reflected `x -> -x` (sin coefficients and `c_dot`
+/// negated) solves the reversed drive (phase 180 deg) at the opposite load
+/// torque; Newton from it returns the opposite speed and the same amplitude
+/// and input power to 1e-10.
+#[test]
+fn operating_point_with_contact_zones() {
+    let model = operation_model();
+    let options = SteadyOptions::default();
+    let mut solver = SteadySolver::new(&model, options).unwrap();
+    let op = usm::steady::OperatingPoint::from_scenario(&model.scenario);
+    let st = solver.solve_swept_down(&op, 5e3).unwrap();
+    let rep = &st.report;
+    assert_eq!(rep.zones.len(), 3);
+    assert!(rep.contact_fraction > 0.05 && rep.contact_fraction < 0.5);
+    assert!(rep.layer_viscous_free_loss_w > 0.0);
+    let (fs, fr, fc) = solver.contact_forces();
+
+    let mut contact = ContactSolver::new(
+        contact_parameters(&model),
+        options.contact,
+        model
+            .stator_basis
+            .harmonics
+            .max(model.rotor_basis.harmonics),
+    )
+    .unwrap();
+    let mut sol = contact.new_solution();
+    let inputs = ContactInputs {
+        stator_basis: &model.stator_basis,
+        rotor_basis: &model.rotor_basis,
+        stator_q_m: &st.stator_q_m,
+        stator_qdot_m_s: &st.stator_qdot_m_s,
+        rotor_q_m: &st.rotor_q_m,
+        rotor_qdot_m_s: &st.rotor_qdot_m_s,
+        rotor_speed_m_s: st.rotor_speed_m_s,
+        wave_speed_m_s: st.wave_speed_m_s,
+        precompression_m: solver.precompression_m(),
+    };
+    contact.solve_cold(&inputs, &mut sol).unwrap();
+    let scale = sol.normal_resultant();
+    for (a, b) in fs.iter().zip(sol.stator_forces()) {
+        assert!((a - b).abs() <= 1e-12 * scale, "stator {a} vs {b}");
+    }
+    for (a, b) in fr.iter().zip(sol.rotor_forces()) {
+        assert!((a - b).abs() <= 1e-12 * scale, "rotor {a} vs {b}");
+    }
+    assert!((fc - sol.rotor_rigid_force()).abs() <= 1e-12 * scale);
+
+    let (r, s) = solver.residuals(&st).unwrap();
+    for (i, (r, s)) in r.iter().zip(&s).enumerate() {
+        assert!(
+            r.abs() <= 1e-10 * s,
+            "equation {i}: residual {r:e} of scale {s:e}"
+        );
+    }
+    let frac = model.geometry.ring_fraction;
+    let ns = solver.stator_coordinates().len();
+    let mut bound = 0.0;
+    for (k, &i) in solver.stator_coordinates().iter().enumerate() {
+        bound += (st.stator_qdot_m_s[i] * r[k]).abs();
+    }
+    for (k, &i) in solver.rotor_coordinates().iter().enumerate() {
+        bound += (st.rotor_qdot_m_s[i] * r[ns + k]).abs();
+    }
+    let magnitudes = rep.active_power_w.abs()
+        + rep.output_power_w.abs()
+        + rep.stator_damping_loss_w
+        + rep.rotor_damping_loss_w
+        + rep.slip_loss_w
+        + rep.layer_viscous_zone_loss_w
+        + rep.layer_viscous_free_loss_w;
+    let tol = bound / frac + 1e-12 * magnitudes;
+    assert!(
+        rep.power_balance_residual_w.abs() <= tol,
+        "balance {:e} W, bound {tol:e} W",
+        rep.power_balance_residual_w
+    );
+
+    // Mirror: reflecting x -> -x maps the forward forcing f_A V_A + f_B V_B
+    // onto the reversed one if f_B reflects to -f_B (a sin electrode);
+    // if f_B reflects to itself (a cos electrode) onto its negative, i.e.
+    // the reversed drive half a period later: then also shift by T/2, which
+    // turns harmonic j = m n by m pi (negates the odd multiples).
+    let n = model.geometry.n_waves;
+    let b_on_cos = model.piezo.forcing_b[usm::model::FourierBasis::cos_index(n)] != 0.0;
+    let map = |i: usize, v: f64| {
+        let j = usm::model::FourierBasis::harmonic_of(i);
+        let mut v = if i > 0 && i % 2 == 0 { -v } else { v };
+        if b_on_cos && (j / n) % 2 == 1 {
+            v = -v;
+        }
+        v
+    };
+    let mut mirrored = st.unknowns.clone();
+    for (k, &i) in solver.stator_coordinates().iter().enumerate() {
+        mirrored[k] = map(i, mirrored[k]);
+    }
+    for (k, &i) in solver.rotor_coordinates().iter().enumerate() {
+        mirrored[ns + k] = map(i, mirrored[ns + k]);
+    }
+    let last = mirrored.len() - 1;
+    mirrored[last] = -mirrored[last];
+    let mut rev = op;
+    rev.phase_deg = 180.0;
+    rev.load = SteadyLoad::Torque {
+        torque_nm: -rep.torque_nm,
+    };
+    let m = solver.solve(&rev, Some(&mirrored)).unwrap().report;
+    assert!(
+        m.newton_iterations <= 3,
+        "{} iterations",
+        m.newton_iterations
+    );
+    assert!(
+        rel(m.speed_rpm, -rep.speed_rpm) < 1e-10,
+        "{} vs {}",
+        m.speed_rpm,
+        rep.speed_rpm
+    );
+    assert!(rel(m.operating_amplitude_m, rep.operating_amplitude_m) < 1e-10);
+    assert!(rel(m.active_power_w, rep.active_power_w) < 1e-10);
+}

@@ -835,7 +835,9 @@ impl<'m> SteadySolver<'m> {
     }
 
     /// Solves the steady state at `op`, from `guess` (unknown vector) or the
-    /// built-in initial guess.
+    /// built-in initial guess (the free stator's forced response, which
+    /// converges well above resonance only: near it use
+    /// [`SteadySolver::solve_swept_down`]).
     pub fn solve(
         &mut self,
         op: &OperatingPoint,

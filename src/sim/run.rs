@@ -673,10 +673,7 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
     }
     atol[layout.c()] = 1e-9;
     atol[layout.cd()] = 1e-7;
-    let shear_atol: f64 = std::env::var("USM_SHEAR_ATOL")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1e-13);
+    let shear_atol: f64 = std::env::var("USM_SHEAR_ATOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13);
     for i in layout.shear() {
         atol[i] = shear_atol;
     }

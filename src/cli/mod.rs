@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod plot;
+mod steady;
 
 use std::path::PathBuf;
 
@@ -112,6 +113,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Steady travelling state in the wave frame; speed-torque characteristic, resonance curve.
+    Steady(steady::SteadyArgs),
     /// What a recorded run shows: growing harmonics, beating, squeal,
     /// settling, speed, torque, powers, admittance (verdict block first).
     Analyze {
@@ -364,6 +367,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             Ok(())
         }
+        Command::Steady(args) => steady::run(args),
         Command::Analyze {
             file,
             from,

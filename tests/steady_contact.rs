@@ -5,7 +5,8 @@ mod steady_common;
 
 use steady_common::*;
 use usm::contact::{ContactInputs, ContactSolver};
-use usm::steady::{contact_parameters, SteadyLoad, SteadyOptions, SteadySolver};
+use usm::model::Model;
+use usm::steady::{contact_parameters, SteadyLoad, SteadyOptions, SteadySolver, SteadyState};
 
 const F_HZ: f64 = 48e3;
 const SPEED_RPM: f64 = 50.0;
@@ -19,44 +20,7 @@ fn contact_forces_and_residuals_at_the_converged_state() {
     let (fs, fr, fc) = solver.contact_forces();
 
     // The contact module on the same fields, cold.
-    let mut contact = ContactSolver::new(
-        contact_parameters(&model),
-        options.contact,
-        model
-            .stator_basis
-            .harmonics
-            .max(model.rotor_basis.harmonics),
-    )
-    .unwrap();
-    let mut sol = contact.new_solution();
-    let inputs = ContactInputs {
-        stator_basis: &model.stator_basis,
-        rotor_basis: &model.rotor_basis,
-        stator_q_m: &st.stator_q_m,
-        stator_qdot_m_s: &st.stator_qdot_m_s,
-        rotor_q_m: &st.rotor_q_m,
-        rotor_qdot_m_s: &st.rotor_qdot_m_s,
-        rotor_speed_m_s: st.rotor_speed_m_s,
-        wave_speed_m_s: st.wave_speed_m_s,
-        precompression_m: solver.precompression_m(),
-    };
-    contact.solve_cold(&inputs, &mut sol).unwrap();
-    let scale = sol.normal_resultant();
-    for (a, b) in fs.iter().zip(sol.stator_forces()) {
-        assert!((a - b).abs() <= 1e-12 * scale, "stator {a} vs {b}");
-    }
-    for (a, b) in fr.iter().zip(sol.rotor_forces()) {
-        assert!((a - b).abs() <= 1e-12 * scale, "rotor {a} vs {b}");
-    }
-    assert!((fc - sol.rotor_rigid_force()).abs() <= 1e-12 * scale);
-
-    let (r, s) = solver.residuals(&st).unwrap();
-    for (i, (r, s)) in r.iter().zip(&s).enumerate() {
-        assert!(
-            r.abs() <= 1e-10 * s,
-            "equation {i}: residual {r:e} of scale {s:e}"
-        );
-    }
+    assert_forces_and_residuals(&model, &options, &mut solver, &st, (&fs, &fr, fc));
     assert!(st.report.residual <= 1e-10);
     // The axial balance: the contact carries the preload plus the disc
     // spring's change, K_r00 times the rotor's axial deviation (model strip).
@@ -227,44 +191,8 @@ fn operating_point_with_contact_zones() {
     assert!(rep.layer_viscous_free_loss_w > 0.0);
     let (fs, fr, fc) = solver.contact_forces();
 
-    let mut contact = ContactSolver::new(
-        contact_parameters(&model),
-        options.contact,
-        model
-            .stator_basis
-            .harmonics
-            .max(model.rotor_basis.harmonics),
-    )
-    .unwrap();
-    let mut sol = contact.new_solution();
-    let inputs = ContactInputs {
-        stator_basis: &model.stator_basis,
-        rotor_basis: &model.rotor_basis,
-        stator_q_m: &st.stator_q_m,
-        stator_qdot_m_s: &st.stator_qdot_m_s,
-        rotor_q_m: &st.rotor_q_m,
-        rotor_qdot_m_s: &st.rotor_qdot_m_s,
-        rotor_speed_m_s: st.rotor_speed_m_s,
-        wave_speed_m_s: st.wave_speed_m_s,
-        precompression_m: solver.precompression_m(),
-    };
-    contact.solve_cold(&inputs, &mut sol).unwrap();
-    let scale = sol.normal_resultant();
-    for (a, b) in fs.iter().zip(sol.stator_forces()) {
-        assert!((a - b).abs() <= 1e-12 * scale, "stator {a} vs {b}");
-    }
-    for (a, b) in fr.iter().zip(sol.rotor_forces()) {
-        assert!((a - b).abs() <= 1e-12 * scale, "rotor {a} vs {b}");
-    }
-    assert!((fc - sol.rotor_rigid_force()).abs() <= 1e-12 * scale);
-
-    let (r, s) = solver.residuals(&st).unwrap();
-    for (i, (r, s)) in r.iter().zip(&s).enumerate() {
-        assert!(
-            r.abs() <= 1e-10 * s,
-            "equation {i}: residual {r:e} of scale {s:e}"
-        );
-    }
+    assert_forces_and_residuals(&model, &options, &mut solver, &st, (&fs, &fr, fc));
+    let (r, _) = solver.residuals(&st).unwrap();
     let frac = model.geometry.ring_fraction;
     let ns = solver.stator_coordinates().len();
     let mut bound = 0.0;
@@ -331,4 +259,54 @@ fn operating_point_with_contact_zones() {
     );
     assert!(rel(m.operating_amplitude_m, rep.operating_amplitude_m) < 1e-10);
     assert!(rel(m.active_power_w, rep.active_power_w) < 1e-10);
+}
+
+/// The converged state's contact forces equal a cold solve of the contact
+/// module on the same fields to 1e-12 of the normal resultant, and every
+/// residual is below 1e-10 of its scale.
+fn assert_forces_and_residuals(
+    model: &Model,
+    options: &SteadyOptions,
+    solver: &mut SteadySolver,
+    st: &SteadyState,
+    (fs, fr, fc): (&[f64], &[f64], f64),
+) {
+    let mut contact = ContactSolver::new(
+        contact_parameters(&model),
+        options.contact,
+        model
+            .stator_basis
+            .harmonics
+            .max(model.rotor_basis.harmonics),
+    )
+    .unwrap();
+    let mut sol = contact.new_solution();
+    let inputs = ContactInputs {
+        stator_basis: &model.stator_basis,
+        rotor_basis: &model.rotor_basis,
+        stator_q_m: &st.stator_q_m,
+        stator_qdot_m_s: &st.stator_qdot_m_s,
+        rotor_q_m: &st.rotor_q_m,
+        rotor_qdot_m_s: &st.rotor_qdot_m_s,
+        rotor_speed_m_s: st.rotor_speed_m_s,
+        wave_speed_m_s: st.wave_speed_m_s,
+        precompression_m: solver.precompression_m(),
+    };
+    contact.solve_cold(&inputs, &mut sol).unwrap();
+    let scale = sol.normal_resultant();
+    for (a, b) in fs.iter().zip(sol.stator_forces()) {
+        assert!((a - b).abs() <= 1e-12 * scale, "stator {a} vs {b}");
+    }
+    for (a, b) in fr.iter().zip(sol.rotor_forces()) {
+        assert!((a - b).abs() <= 1e-12 * scale, "rotor {a} vs {b}");
+    }
+    assert!((fc - sol.rotor_rigid_force()).abs() <= 1e-12 * scale);
+
+    let (r, s) = solver.residuals(&st).unwrap();
+    for (i, (r, s)) in r.iter().zip(&s).enumerate() {
+        assert!(
+            r.abs() <= 1e-10 * s,
+            "equation {i}: residual {r:e} of scale {s:e}"
+        );
+    }
 }

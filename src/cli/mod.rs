@@ -806,34 +806,9 @@ fn contact_report(
     sweep: bool,
     points: usize,
 ) -> Result<ContactReport, CliError> {
-    use crate::contact::{
-        speed_torque_sweep, AxialCondition, ContactOptions, ContactParameters, TravellingWaveSetup,
-    };
-    use crate::friction::FrictionLaw;
-    use crate::scenario::FrictionLawName;
+    use crate::contact::{speed_torque_sweep, AxialCondition, ContactOptions, TravellingWaveSetup};
     let sc = &model.scenario;
-    let f = &sc.friction;
-    let friction = match f.law {
-        FrictionLawName::Coulomb => FrictionLaw::Coulomb {
-            mu_static: f.mu_static,
-            mu_kinetic: f.mu_kinetic,
-        },
-        FrictionLawName::Smoothed => FrictionLaw::Smoothed {
-            mu0: f.mu0,
-            a: f.a_s2_m2,
-            alpha: f.alpha_s_m,
-        },
-        FrictionLawName::Slip => FrictionLaw::Slip { mu: f.mu_kinetic },
-    };
-    let params = ContactParameters {
-        strip_width_m: model.geometry.strip_width_m,
-        normal_stiffness_n_m3: model.layer.normal_stiffness_n_m3,
-        shear_stiffness_n_m3: model.layer.shear_stiffness_n_m3,
-        relaxation_time_s: model.layer.relaxation_time_s,
-        stator_surface_offset_m: model.stator.contact_offset_m,
-        rotor_face_offset_m: model.rotor.contact_offset_m,
-        friction,
-    };
+    let params = crate::steady::contact_parameters(model);
     let omega = 2.0 * std::f64::consts::PI * sc.excitation.frequency_hz;
     let k_op = model.geometry.operating_wave_number();
     let wave_speed = omega / k_op;
@@ -908,7 +883,7 @@ fn contact_report(
         frequency_hz: sc.excitation.frequency_hz,
         wave_speed_m_s: wave_speed,
         rigid_rotor_speed_limit_rpm: limit_m_s * rpm_per_m_s,
-        law: format!("{:?}", f.law).to_lowercase(),
+        law: format!("{:?}", sc.friction.law).to_lowercase(),
         points: rows,
     })
 }

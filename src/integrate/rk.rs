@@ -124,6 +124,27 @@ fn scale(atol: &[f64], rtol: &[f64], i: usize, y_old: f64, y_new: f64) -> f64 {
     atol[i] + rtol[i] * y_old.abs().max(y_new.abs())
 }
 
+/// Hairer's RMS norm of the error estimate `h * error`, and the component
+/// with the largest weighted error.
+fn rms_error(h: f64, error: &[f64], atol: &[f64], rtol: &[f64], y: &[f64], y_new: &[f64]) -> Trial {
+    let n = y.len();
+    let mut sum = 0.0;
+    let mut dominant = (0, 0.0);
+    for i in 0..n {
+        let ratio = h * error[i] / scale(atol, rtol, i, y[i], y_new[i]);
+        sum += ratio * ratio;
+        if ratio.abs() > dominant.1 {
+            dominant = (i, ratio.abs());
+        }
+    }
+    let err = (sum / n as f64).sqrt();
+    if err.is_finite() {
+        Trial::Finite(err, dominant.0)
+    } else {
+        Trial::NonFiniteDerivative
+    }
+}
+
 /// One trial step. On entry `k` stage 0 holds f(t, y). On exit `y_new` holds
 /// the proposed solution; for DOPRI5 the FSAL stage is already evaluated, for
 /// DOP853 the caller evaluates it with [`finish_dop853`] once accepted.
@@ -165,21 +186,7 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
             *rhs_evaluations += 1;
             let error = &mut *scratch;
             weighted_stage_sum(&dp5::E, k, n, error);
-            let mut sum = 0.0;
-            let mut dominant = (0, 0.0);
-            for i in 0..n {
-                let ratio = h * error[i] / scale(atol, rtol, i, y[i], y_new[i]);
-                sum += ratio * ratio;
-                if ratio.abs() > dominant.1 {
-                    dominant = (i, ratio.abs());
-                }
-            }
-            let err = (sum / n as f64).sqrt();
-            if err.is_finite() {
-                Trial::Finite(err, dominant.0)
-            } else {
-                Trial::NonFiniteDerivative
-            }
+            rms_error(h, error, atol, rtol, y, y_new)
         }
         Method::Ark548 => {
             let tab = additive(method);
@@ -223,21 +230,7 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
                     }
                 }
             }
-            let mut sum = 0.0;
-            let mut dominant = (0, 0.0);
-            for i in 0..n {
-                let ratio = h * error[i] / scale(atol, rtol, i, y[i], y_new[i]);
-                sum += ratio * ratio;
-                if ratio.abs() > dominant.1 {
-                    dominant = (i, ratio.abs());
-                }
-            }
-            let err = (sum / n as f64).sqrt();
-            if err.is_finite() {
-                Trial::Finite(err, dominant.0)
-            } else {
-                Trial::NonFiniteDerivative
-            }
+            rms_error(h, error, atol, rtol, y, y_new)
         }
         Method::Dop853 => {
             run_stages(

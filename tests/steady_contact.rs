@@ -272,7 +272,7 @@ fn assert_forces_and_residuals(
     (fs, fr, fc): (&[f64], &[f64], f64),
 ) {
     let mut contact = ContactSolver::new(
-        contact_parameters(&model),
+        contact_parameters(model),
         options.contact,
         model
             .stator_basis
@@ -302,7 +302,7 @@ fn assert_forces_and_residuals(
     }
     assert!((fc - sol.rotor_rigid_force()).abs() <= 1e-12 * scale);
 
-    let (r, s) = solver.residuals(&st).unwrap();
+    let (r, s) = solver.residuals(st).unwrap();
     for (i, (r, s)) in r.iter().zip(&s).enumerate() {
         assert!(
             r.abs() <= 1e-10 * s,

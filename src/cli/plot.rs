@@ -200,6 +200,39 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(written)
 }
 
+/// Axis ranges of the points: x padded by `x_pad` of its span, y by 5 %
+/// (a flat series by 5 % of its level); unit ranges without points.
+pub(crate) fn padded_ranges(
+    points: impl Iterator<Item = (f64, f64)>,
+    x_pad: f64,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in points {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !(x0.is_finite() && y0.is_finite()) {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let px = x_pad * (x1 - x0);
+    let py = if y1 > y0 {
+        0.05 * (y1 - y0)
+    } else {
+        1e-12_f64.max(y0.abs() * 0.05)
+    };
+    ((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     fig: &Figure,
@@ -207,41 +240,14 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for (_, s) in &fig.series {
-        for &(x, y) in s {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-    }
-    if !(x0.is_finite() && y0.is_finite()) {
-        x0 = 0.0;
-        x1 = 1.0;
-        y0 = 0.0;
-        y1 = 1.0;
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    let pad = if y1 > y0 {
-        0.05 * (y1 - y0)
-    } else {
-        1e-12_f64.max(y0.abs() * 0.05)
-    };
+    let (xs, ys) = padded_ranges(fig.series.iter().flat_map(|(_, s)| s.iter().copied()), 0.0);
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(fig.title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+        .build_cartesian_2d(xs, ys)?;
     chart
         .configure_mesh()
         .x_desc(fig.x_label)

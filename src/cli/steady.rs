@@ -164,15 +164,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             if st.report.speed_rpm == a {
                 st
             } else {
-                let to_a = ContinuationOptions {
-                    parameter,
-                    start: st.report.speed_rpm,
-                    end: a,
-                    points: args.points,
-                    max_steps: 100 * args.points,
-                    corrector_iterations: 15,
-                    max_turning_points: 0,
-                };
+                let to_a = sweep_options(parameter, st.report.speed_rpm, a, args.points);
                 let b = solver
                     .continuation(&start_op, &to_a, Some(&st.unknowns))
                     .map_err(runtime)?;
@@ -190,15 +182,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             }
         }
     };
-    let o = ContinuationOptions {
-        parameter,
-        start: a,
-        end: b,
-        points: args.points,
-        max_steps: 100 * args.points,
-        corrector_iterations: 15,
-        max_turning_points: 0,
-    };
+    let o = sweep_options(parameter, a, b, args.points);
     let branch = solver
         .continuation(&start_op, &o, Some(&start.unknowns))
         .map_err(runtime)?;
@@ -232,6 +216,19 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     }
     super::emit(args.json, &out, || sweep_text(&out));
     Ok(())
+}
+
+/// The continuation settings of the CLI's sweeps from `start` to `end`.
+fn sweep_options(parameter: Parameter, start: f64, end: f64, points: usize) -> ContinuationOptions {
+    ContinuationOptions {
+        parameter,
+        start,
+        end,
+        points,
+        max_steps: 100 * points,
+        corrector_iterations: 15,
+        max_turning_points: 0,
+    }
 }
 
 fn point_text(r: &SteadyReport) -> String {
@@ -495,32 +492,14 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for &(x, y) in data {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    if y1 <= y0 {
-        y1 = y0 + 1.0;
-    }
-    let (px, py) = (0.03 * (x1 - x0), 0.05 * (y1 - y0));
+    let (xs, ys) = super::plot::padded_ranges(data.iter().copied(), 0.03);
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(70)
-        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))?;
+        .build_cartesian_2d(xs, ys)?;
     chart
         .configure_mesh()
         .x_desc(x_label)

@@ -197,13 +197,6 @@ pub enum Method {
     Ark548,
 }
 
-impl Method {
-    /// Whether the method is additive (IMEX).
-    pub fn is_additive(self) -> bool {
-        matches!(self, Method::Ark548)
-    }
-}
-
 /// Scalar or per-component tolerance.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Tolerance {

@@ -2,7 +2,7 @@
 //! dense-output coefficients and their evaluation. Everything works on
 //! caller-owned flat buffers so nothing allocates.
 
-use super::tableau::{ark548, dop853, dp5, AdditiveTableau};
+use super::tableau::{ark548, dop853, dp5};
 use super::{Method, OdeSystem};
 
 /// Result of one trial step.
@@ -19,7 +19,7 @@ pub(crate) enum Trial {
 pub(crate) fn stage_count(method: Method) -> usize {
     match method {
         // The stages plus the derivative at the new point.
-        Method::Ark548 => additive(method).c.len() + 1,
+        Method::Ark548 => ark548::TABLEAU.c.len() + 1,
         Method::Dopri5 => dp5::STAGES,
         Method::Dop853 => dop853::TOTAL_STAGES,
     }
@@ -46,15 +46,10 @@ pub(crate) fn error_exponent_order(method: Method) -> f64 {
 /// Index of the stage that holds f(t + h, y_new) after an accepted step.
 pub(crate) fn fsal_stage(method: Method) -> usize {
     match method {
-        Method::Ark548 => additive(method).c.len(),
+        Method::Ark548 => ark548::TABLEAU.c.len(),
         Method::Dopri5 => 6,
         Method::Dop853 => 12,
     }
-}
-
-/// The tableau of an additive method.
-fn additive(_method: Method) -> &'static AdditiveTableau {
-    &ark548::TABLEAU
 }
 
 /// Whether the derivative at the accepted point is a separate evaluation
@@ -189,7 +184,7 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
             rms_error(h, error, atol, rtol, y, y_new)
         }
         Method::Ark548 => {
-            let tab = additive(method);
+            let tab = &ark548::TABLEAU;
             let implicit = system.implicit_components();
             let stages = tab.c.len();
             for s in 1..stages {

@@ -1082,13 +1082,11 @@ impl LayerModel {
         e
     }
 
-    /// Layer elastic energy: normal over the exact zones, shear at the points (J).
-    /// Call after `find_zones` or `evaluate` on the same fields.
-    pub fn stored_energy(&self, f: &Fields, shear: &[f64], ws: &LayerWorkspace) -> f64 {
+    /// Shear elastic energy of the points, `s Delta k_T u^2 / 2` each (J).
+    pub fn shear_stored_energy(&self, shear: &[f64]) -> f64 {
         let s = self.width_m;
-        let e = self.normal_stored_energy(f, ws);
         let delta = self.spacing_m();
-        e + shear
+        shear
             .iter()
             .map(|u| 0.5 * s * delta * self.shear_stiffness_n_m3 * u * u)
             .sum::<f64>()

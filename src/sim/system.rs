@@ -555,13 +555,20 @@ impl<'m> MotorSystem<'m> {
         let mut acc = [0.0; ENERGY_NAMES.len()];
         acc.copy_from_slice(&y[self.layout.energy()]);
         acc[0] = self.input_energy(t, y);
-        acc[EXIT_RELEASE] -= self.normal_layer_energy(t, y);
-        (acc, self.stored_energy(t, y))
+        let (stored, normal) = self.stored_energy_parts(t, y);
+        acc[EXIT_RELEASE] -= normal;
+        (acc, stored)
     }
 
     /// Total stored energy at `(t, y)` (J): kinetic, strain, static-force
     /// potential, layer elastic, capacitor.
     pub fn stored_energy(&mut self, t: f64, y: &[f64]) -> f64 {
+        self.stored_energy_parts(t, y).0
+    }
+
+    /// [`MotorSystem::stored_energy`] and the layer's normal energy `E_n`
+    /// in it, from one zone search.
+    fn stored_energy_parts(&mut self, t: f64, y: &[f64]) -> (f64, f64) {
         let l = self.layout;
         let m = self.model;
         let quad = |mat: &DMatrix<f64>, x: &[f64]| 0.5 * quadratic_form(mat, x);
@@ -585,14 +592,15 @@ impl<'m> MotorSystem<'m> {
             .sum::<f64>();
         let f = self.fields(y, cd);
         self.layer.find_zones(&f, &mut self.ws);
-        e += self.layer.stored_energy(&f, &y[l.shear()], &self.ws);
+        let normal = self.layer.normal_stored_energy(&f, &self.ws);
+        e += normal + self.layer.shear_stored_energy(&y[l.shear()]);
         // Minus the static layer energy so that the equilibrium has zero energy.
         e -= 0.5
             * self.layer.width_m
             * self.layer.length_m
             * self.layer.normal_stiffness_n_m3
             * self.layer.precompression_m.powi(2);
-        e + self.capacitor_energy(t)
+        (e + self.capacitor_energy(t), normal)
     }
 
     /// Energy of the clamped capacitance `V^T C V / 2` at `t` (J).

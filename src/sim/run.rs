@@ -1263,7 +1263,7 @@ fn write_sample(
             "current_a_a": d.current_a / frac, "current_b_a": d.current_b / frac,
             "input_power_w": p[0] / frac, "output_power_w": p_out,
             "stator_damping_w": p[1] / frac, "rotor_damping_w": p[2] / frac,
-            "slip_w": p[3] / frac, "layer_viscous_w": (p[4] + p[5] + p[6]) / frac,
+            "slip_w": p[3] / frac, "layer_viscous_w": (p[4] + p[5]) / frac,
             "frequency_hz": d.voltages.frequency_hz,
         }),
     )

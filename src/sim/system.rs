@@ -855,7 +855,9 @@ pub struct Diagnostics {
     pub current_b: f64,
     pub rotor_speed_m_s: f64,
     pub rigid_force_n: f64,
-    /// Powers in [`ENERGY_NAMES`] order (W, model strip).
+    /// Rates of the accumulators in [`ENERGY_NAMES`] order (W, model strip):
+    /// at [`EXIT_RELEASE`] the elastic power into the normal layer, not the
+    /// exit release itself (that exists only as the accumulated energy).
     pub powers: [f64; ENERGY_NAMES.len()],
 }
 

@@ -134,8 +134,12 @@ fn bad_initial_and_imperfection_input_names_the_field() {
             "initial.stator[0].harmonic = 16",
         ),
         (
-            "[[initial.rotor]]\nharmonic = 0\n",
-            "initial.rotor[0].harmonic = 0",
+            "[[initial.rotor]]\nharmonic = 0\nsin_m = 1e-9\n",
+            "initial.rotor[0].sin_m = 0.000000001",
+        ),
+        (
+            "[initial]\nrotor_speed_rpm = nan\n",
+            "initial.rotor_speed_rpm = NaN",
         ),
         (
             "[initial]\nperturbation_m = 1e-9\n",

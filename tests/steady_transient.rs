@@ -104,3 +104,57 @@ fn settled_transient_matches_the_steady_state() {
     );
     assert!(d.abs() < 0.0025, "extrapolated speed {:.3} %", 100.0 * d);
 }
+
+/// The Floquet prediction against the transient: `usr60-operation` at
+/// 41 kHz, 0.1 N m on three wavelengths (192 points), started on its
+/// steady state (`SteadyState::scenario`) with every other harmonic seeded
+/// at 1 pm. The parametric pair then grows out of the seed, and the
+/// analysis fits its rate per harmonic over 2.3 ms. The four fits of the
+/// pair (stator and rotor, harmonics 1 and 2) spread by 0.7 % (measured:
+/// 6099-6143 1/s); the Floquet rate is asserted within 2 % of each, and
+/// the pair's frequencies within 1 % (the transient's are read from the
+/// spectrum over the window while the pair, at the end, shifts the
+/// operating point). About 15 s.
+#[test]
+#[ignore]
+fn floquet_growth_rate_matches_the_transient() {
+    use usm::steady::stability::{analyze as stability, StabilityOptions};
+    use usm::steady::SteadyLoad;
+    let model = operation_model();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    op.load = SteadyLoad::Torque { torque_nm: 0.1 };
+    let st = solver.solve_swept_down(&op, 5e3).unwrap();
+    let floquet = stability(&model, &st, &StabilityOptions::default()).unwrap();
+    let pair = &floquet.modes[0];
+
+    let mut sc = st.scenario(&model.scenario);
+    sc.initial.seed = Some(1);
+    sc.initial.perturbation_m = 1e-12;
+    sc.simulation.duration_s = 3e-3;
+    let started = usm::model::Model::build(&sc).unwrap();
+    let mut options = RunOptions::from_model(&started);
+    options.show_progress = false;
+    let out = std::env::temp_dir().join(format!("usm-floquet-{}.mcap", std::process::id()));
+    let summary = run(&started, &options, &out).unwrap();
+    assert_eq!(summary.status, "completed");
+    let tr = analyze(&out, &AnalysisOptions::default()).unwrap();
+    let _ = std::fs::remove_file(&out);
+    for (body, j, f_expected) in [
+        ("stator", 2, pair.stator_part.lab_frequency_hz),
+        ("rotor", 1, pair.rotor_part.lab_frequency_hz),
+    ] {
+        let h = tr
+            .harmonics
+            .iter()
+            .find(|h| h.body == body && h.harmonic == j)
+            .unwrap();
+        let rate = h.growth_rate_1_s.expect("the pair grows");
+        println!(
+            "{body} {j}: transient {rate:.1} 1/s at {:?} Hz; Floquet {:.1} 1/s at {f_expected:.1} Hz",
+            h.frequency_hz, pair.growth_rate_per_s
+        );
+        assert!(rel(rate, pair.growth_rate_per_s) < 0.02);
+        assert!(rel(h.frequency_hz.unwrap(), f_expected) < 0.01);
+    }
+}

@@ -73,9 +73,13 @@ pub fn run_one(
     law: FrictionLawName,
     scheme: IntegrationMethod,
     duration_s: f64,
+    relative_tolerance: Option<f64>,
 ) -> Result<BenchRun, String> {
     let mut sc = scenario(law)?;
     sc.simulation.scheme = scheme;
+    if let Some(rtol) = relative_tolerance {
+        sc.simulation.relative_tolerance = rtol;
+    }
     let model = Model::build(&sc).map_err(|e| e.to_string())?;
     let mut options = crate::sim::RunOptions::from_model(&model);
     options.duration_s = duration_s;

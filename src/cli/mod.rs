@@ -92,6 +92,10 @@ enum Command {
         /// amplitude over the last 20 % of the window.
         #[arg(long, num_args = 0..=1, default_missing_value = "dop853")]
         compare: Option<String>,
+        /// Relative tolerance of the candidate run (the reference keeps the
+        /// scenario's 1e-7), to measure accuracy against cost.
+        #[arg(long)]
+        relative_tolerance: Option<f64>,
     },
     /// Steady contact of a prescribed travelling wave on the rigid rotor held
     /// at the axial position where the normal force equals the preload.
@@ -507,6 +511,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             law,
             scheme,
             compare,
+            relative_tolerance,
         } => {
             let law_name = bench::parse_law(&law).map_err(CliError::Input)?;
             let scheme = match scheme {
@@ -528,13 +533,15 @@ fn run(cli: Cli) -> Result<(), CliError> {
             );
             let reference_run = match reference {
                 Some(r) => {
-                    let run = bench::run_one(law_name, r, duration_s).map_err(CliError::Runtime)?;
+                    let run =
+                        bench::run_one(law_name, r, duration_s, None).map_err(CliError::Runtime)?;
                     print!("{}", bench::describe(&run));
                     Some(run)
                 }
                 None => None,
             };
-            let run = bench::run_one(law_name, scheme, duration_s).map_err(CliError::Runtime)?;
+            let run = bench::run_one(law_name, scheme, duration_s, relative_tolerance)
+                .map_err(CliError::Runtime)?;
             print!("{}", bench::describe(&run));
             if let Some(reference_run) = &reference_run {
                 print!("{}", bench::compare(reference_run, &run));

@@ -10,6 +10,7 @@ use super::CliError;
 use crate::model::Model;
 use crate::scenario::Scenario;
 use crate::steady::continuation::{Branch, ContinuationOptions, Jump, Parameter};
+use crate::steady::stability::{StabilityOptions, StabilityReport};
 use crate::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadyReport, SteadySolver};
 
 #[derive(Args, Debug)]
@@ -49,6 +50,21 @@ pub(super) struct SteadyArgs {
     /// Time one steady solve (warm, from a neighbouring point) and a 50-point characteristic.
     #[arg(long)]
     bench: bool,
+    /// Linear stability of the state(s): the Floquet multipliers of the
+    /// transient's material-point motor about it (docs/steady.md).
+    #[arg(long)]
+    stability: bool,
+    /// Write a scenario that starts the transient on the steady state (the
+    /// operating point's drive and load, no schedule, `[initial]` the state).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["sweep_speed", "sweep_frequency"])]
+    write_scenario: Option<PathBuf>,
+    /// Layer points of the stability analysis (default: the transient's, 64 per wavelength).
+    #[arg(long)]
+    stability_points: Option<usize>,
+    /// Fixed integration steps per point shift of the stability map
+    /// (default 8; the growth rates change by ~3e-4 relative at 16).
+    #[arg(long)]
+    stability_steps: Option<usize>,
 }
 
 fn parse_range(name: &str, text: &str) -> Result<(f64, f64), CliError> {
@@ -144,6 +160,38 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         if let Some(csv) = &args.csv {
             write_csv(csv, &[(0.0, false, &st.report)], "point")?;
         }
+        if let Some(file) = &args.write_scenario {
+            let mut sc = st.scenario(&model.scenario);
+            let name = model.scenario.name.as_deref().unwrap_or("scenario");
+            sc.name = Some(format!("{name}-steady"));
+            sc.description = Some(format!(
+                "{name} started on its steady state at {} Hz (usm steady --write-scenario)",
+                op.frequency_hz
+            ));
+            let text = toml::to_string(&sc).map_err(runtime)?;
+            std::fs::write(file, text)
+                .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", file.display())))?;
+            if !args.json {
+                println!("wrote {}", file.display());
+            }
+        }
+        if args.stability {
+            let stability = stability_of(&model, &st, args.stability_points, args.stability_steps)?;
+            #[derive(serde::Serialize)]
+            struct PointWithStability<'a> {
+                #[serde(flatten)]
+                report: &'a SteadyReport,
+                stability: &'a StabilityReport,
+            }
+            let out = PointWithStability {
+                report: &st.report,
+                stability: &stability,
+            };
+            super::emit(args.json, &out, || {
+                point_text(&st.report) + &stability_text(&stability)
+            });
+            return Ok(());
+        }
         super::emit(args.json, &st.report, || point_text(&st.report));
         return Ok(());
     };
@@ -216,6 +264,68 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     }
     super::emit(args.json, &out, || sweep_text(&out));
     Ok(())
+}
+
+fn stability_of(
+    model: &Model,
+    st: &crate::steady::SteadyState,
+    points: Option<usize>,
+    steps: Option<usize>,
+) -> Result<StabilityReport, CliError> {
+    if points == Some(0) {
+        return Err(CliError::Input(
+            "--stability-points = 0: must be at least 1".into(),
+        ));
+    }
+    let mut options = StabilityOptions {
+        layer_points: points,
+        ..Default::default()
+    };
+    if let Some(steps) = steps {
+        if steps == 0 {
+            return Err(CliError::Input(
+                "--stability-steps = 0: must be at least 1".into(),
+            ));
+        }
+        options.steps_per_shift = steps;
+    }
+    crate::steady::stability::analyze(model, st, &options).map_err(super::input)
+}
+
+fn stability_text(s: &StabilityReport) -> String {
+    let mut out = format!(
+        "stability        {} (largest growth rate {:.1} 1/s; Floquet map over {} point shift(s), {:.3} us, {} layer points, state {}, orbit residual {:.1e}, neutral multiplier {:.9} aligned {:.4}; {:.1} s)\n",
+        if s.stable { "STABLE" } else { "UNSTABLE" },
+        s.largest_growth_rate_per_s,
+        s.shifts,
+        s.map_time_s * 1e6,
+        s.layer_points,
+        s.state_dimension,
+        s.orbit_residual,
+        s.neutral_multiplier,
+        s.neutral_alignment,
+        s.wall_s
+    );
+    for m in &s.modes {
+        out += &format!(
+            "  mode  growth {:>12.1} 1/s  {:>9.1} Hz in the wave frame; stator {} {:.1} Hz {} ({:.0} %), rotor {} {:.1} Hz {} ({:.0} %)  [stator {:.2} rotor {:.2} layer {:.2} rigid {:.2}]\n",
+            m.growth_rate_per_s,
+            m.wave_frame_frequency_hz,
+            m.stator_part.harmonic,
+            m.stator_part.lab_frequency_hz,
+            m.stator_part.travel,
+            100.0 * m.stator_part.share,
+            m.rotor_part.harmonic,
+            m.rotor_part.lab_frequency_hz,
+            m.rotor_part.travel,
+            100.0 * m.rotor_part.share,
+            m.stator_share,
+            m.rotor_share,
+            m.layer_share,
+            m.rigid_share
+        );
+    }
+    out
 }
 
 /// The continuation settings of the CLI's sweeps from `start` to `end`.

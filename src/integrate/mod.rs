@@ -23,6 +23,53 @@ use std::fmt;
 use events::{DenseView, EventWork, ScanParams};
 use rk::Trial;
 
+/// Fixed-step integration (the Dormand-Prince 5 tableau, no error control,
+/// no events) for maps whose derivative is taken by finite differences: every
+/// perturbed run takes the same steps, so the differences are smooth in the
+/// perturbation (an adaptive step sequence would add its own jitter).
+pub struct FixedStepper {
+    k: Vec<f64>,
+    y_stage: Vec<f64>,
+    pub rhs_evaluations: u64,
+}
+
+impl FixedStepper {
+    pub fn new(dim: usize) -> Self {
+        Self {
+            k: vec![0.0; 7 * dim],
+            y_stage: vec![0.0; dim],
+            rhs_evaluations: 0,
+        }
+    }
+
+    /// Advances `y` from `t0` to `t1` in `steps` equal steps.
+    pub fn advance<S: OdeSystem + ?Sized>(
+        &mut self,
+        system: &mut S,
+        t0: f64,
+        t1: f64,
+        steps: usize,
+        y: &mut [f64],
+    ) {
+        let n = y.len();
+        self.k.resize(7 * n, 0.0);
+        self.y_stage.resize(n, 0.0);
+        let h = (t1 - t0) / steps.max(1) as f64;
+        for i in 0..steps.max(1) {
+            let t = t0 + i as f64 * h;
+            rk::fixed_dopri5_step(
+                system,
+                t,
+                h,
+                y,
+                &mut self.k,
+                &mut self.y_stage,
+                &mut self.rhs_evaluations,
+            );
+        }
+    }
+}
+
 /// Which sign changes of an event function count.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Direction {

@@ -113,6 +113,36 @@ fn run_stages<S: OdeSystem + ?Sized>(
     }
 }
 
+/// One Dormand-Prince 5 step of fixed size `h` without error estimate:
+/// `y <- y + h sum b_j k_j` (six evaluations; `k` holds 6 stages).
+pub(crate) fn fixed_dopri5_step<S: OdeSystem + ?Sized>(
+    system: &mut S,
+    t: f64,
+    h: f64,
+    y: &mut [f64],
+    k: &mut [f64],
+    y_stage: &mut [f64],
+    rhs_evaluations: &mut u64,
+) {
+    let n = y.len();
+    system.rhs(t, y, &mut k[..n]);
+    *rhs_evaluations += 1;
+    run_stages(
+        system,
+        &dp5::A,
+        &dp5::C,
+        1..6,
+        t,
+        h,
+        y,
+        k,
+        y_stage,
+        rhs_evaluations,
+    );
+    combine(y, h, dp5::A[6], k, n, y_stage);
+    y.copy_from_slice(y_stage);
+}
+
 /// Error scale of component `i` (Hairer's `sk`).
 #[inline]
 fn scale(atol: &[f64], rtol: &[f64], i: usize, y_old: f64, y_new: f64) -> f64 {

@@ -340,6 +340,14 @@ pub struct InitialSection {
     pub stator: Vec<InitialMode>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub rotor: Vec<InitialMode>,
+    /// Initial rotor speed (rpm, motor convention as `[load] speed_rpm`);
+    /// used in torque mode (speed mode prescribes the speed).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub rotor_speed_rpm: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl InitialSection {
@@ -349,7 +357,8 @@ impl InitialSection {
 }
 
 /// `[[initial.stator]]`, `[[initial.rotor]]`: modal displacement and
-/// velocity of one harmonic, `w = cos_m cos(j k x) + sin_m sin(j k x)`.
+/// velocity of one harmonic, `w = cos_m cos(j k x) + sin_m sin(j k x)`
+/// (harmonic 0: the constant mode `w = cos_m`, its `sin` entries zero).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct InitialMode {
@@ -783,6 +792,13 @@ impl Scenario {
             }
         }
         let init = &self.initial;
+        if !init.rotor_speed_rpm.is_finite() {
+            return Err(ScenarioError::field(
+                "initial.rotor_speed_rpm",
+                init.rotor_speed_rpm,
+                "a finite speed (rpm)",
+            ));
+        }
         if !(init.perturbation_m.is_finite() && init.perturbation_m >= 0.0) {
             return Err(ScenarioError::field(
                 "initial.perturbation_m",
@@ -837,12 +853,25 @@ impl Scenario {
         for (body, modes, max) in [("stator", &init.stator, n), ("rotor", &init.rotor, nr)] {
             for (i, m) in modes.iter().enumerate() {
                 let f = |k: &str| format!("initial.{body}[{i}].{k}");
-                if m.harmonic < 1 || m.harmonic > max {
+                if m.harmonic > max {
                     return Err(ScenarioError::field(
                         &f("harmonic"),
                         m.harmonic,
-                        &format!("an integer in 1..={max} (the {body}'s harmonics)"),
+                        &format!(
+                            "an integer in 0..={max} (the {body}'s harmonics, 0 the constant mode)"
+                        ),
                     ));
+                }
+                if m.harmonic == 0 {
+                    for (k, v) in [("sin_m", m.sin_m), ("sin_velocity_m_s", m.sin_velocity_m_s)] {
+                        if v != 0.0 {
+                            return Err(ScenarioError::field(
+                                &f(k),
+                                v,
+                                "0 for harmonic 0 (the constant mode has no sin part)",
+                            ));
+                        }
+                    }
                 }
                 for (k, v) in [
                     ("cos_m", m.cos_m),

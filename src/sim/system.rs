@@ -360,12 +360,18 @@ impl<'m> MotorSystem<'m> {
         for (modes, q0, v0) in [(&init.stator, qs, vs), (&init.rotor, qr, vr)] {
             for m in modes {
                 let j = m.harmonic as usize;
+                if j == 0 {
+                    y[q0] += m.cos_m;
+                    y[v0] += m.cos_velocity_m_s;
+                    continue;
+                }
                 y[q0 + FourierBasis::cos_index(j)] += m.cos_m;
                 y[q0 + FourierBasis::sin_index(j)] += m.sin_m;
                 y[v0 + FourierBasis::cos_index(j)] += m.cos_velocity_m_s;
                 y[v0 + FourierBasis::sin_index(j)] += m.sin_velocity_m_s;
             }
         }
+        y[l.cd()] = self.speed_m_s_from_rpm(init.rotor_speed_rpm);
         y
     }
 

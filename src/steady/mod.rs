@@ -31,6 +31,7 @@
 //! ring (model values divided by the ring fraction), as the recorder does.
 
 pub mod continuation;
+pub mod stability;
 
 use std::f64::consts::PI;
 
@@ -241,6 +242,80 @@ pub struct SteadyState {
     /// The unknown vector (stationary coordinates, then `c_dot`).
     pub unknowns: Vec<f64>,
     pub report: SteadyReport,
+}
+
+impl SteadyState {
+    /// The state as a scenario's `[initial]`: every nonzero harmonic of both
+    /// bodies (displacement and velocity at lab time 0, drive phase 0) and
+    /// the rotor speed, so a transient starts on the steady motion.
+    pub fn initial_section(&self) -> crate::scenario::InitialSection {
+        let modes = |q: &[f64], v: &[f64]| {
+            let mut out = Vec::new();
+            if q[0] != 0.0 || v[0] != 0.0 {
+                out.push(crate::scenario::InitialMode {
+                    harmonic: 0,
+                    cos_m: q[0],
+                    cos_velocity_m_s: v[0],
+                    ..Default::default()
+                });
+            }
+            for j in 1..=(q.len() - 1) / 2 {
+                let (c, s) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
+                if [q[c], q[s], v[c], v[s]].iter().any(|x| *x != 0.0) {
+                    out.push(crate::scenario::InitialMode {
+                        harmonic: j as u32,
+                        cos_m: q[c],
+                        sin_m: q[s],
+                        cos_velocity_m_s: v[c],
+                        sin_velocity_m_s: v[s],
+                    });
+                }
+            }
+            out
+        };
+        crate::scenario::InitialSection {
+            seed: None,
+            perturbation_m: 0.0,
+            stator: modes(&self.stator_q_m, &self.stator_qdot_m_s),
+            rotor: modes(&self.rotor_q_m, &self.rotor_qdot_m_s),
+            rotor_speed_rpm: self.report.speed_rpm,
+        }
+    }
+
+    /// `base` at this operating point, without its schedule, starting on
+    /// this state: a transient that continues the steady motion.
+    pub fn scenario(&self, base: &Scenario) -> Scenario {
+        let mut sc = base.clone();
+        let op = &self.point;
+        sc.schedule.clear();
+        sc.excitation.frequency_hz = op.frequency_hz;
+        sc.excitation.voltage_a_v = op.voltage_a_v;
+        sc.excitation.voltage_b_v = op.voltage_b_v;
+        sc.excitation.phase_deg = op.phase_deg;
+        sc.excitation.start_phase_deg = 0.0;
+        // The deviations are from the base's static state: a different
+        // preload acts from t = 0 as the steady solver applies it.
+        if op.preload_n != base.preload.force_n {
+            sc.schedule.push(crate::scenario::ScheduleEntry {
+                time_s: 0.0,
+                quantity: Quantity::PreloadN,
+                value: op.preload_n,
+                ramp_s: 0.0,
+            });
+        }
+        match op.load {
+            SteadyLoad::Speed { speed_rpm } => {
+                sc.load.mode = LoadMode::Speed;
+                sc.load.speed_rpm = speed_rpm;
+            }
+            SteadyLoad::Torque { torque_nm } => {
+                sc.load.mode = LoadMode::Torque;
+                sc.load.torque_nm = torque_nm;
+            }
+        }
+        sc.initial = self.initial_section();
+        sc
+    }
 }
 
 /// Amplitude of one harmonic.

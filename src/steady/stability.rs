@@ -1,0 +1,639 @@
+//! Linear stability of a steady travelling state (issue #10, item 3):
+//! Floquet multipliers of the transient's material-point model about it.
+//!
+//! # Why a map, not a Jacobian
+//! The wave-frame steady state is an equilibrium of the continuum, but the
+//! transient carries the layer as `P` material points on the rotor: in the
+//! frame of the wave they drift through the zones at `v_w - c_dot`, so the
+//! discrete motor is periodic there, not steady. After
+//! `T = m Delta / |v_w - c_dot|` (`Delta = L / P`, `m` point shifts) the
+//! lattice looks as it did with every point moved `m` places. The map
+//! `P(z)`: integrate the transient's right-hand side from `z` (lab time 0,
+//! drive phase 0) to `T`, turn every harmonic pair of both bodies back by
+//! the wave's phase `s j Omega T / n`, renumber the points by `m`, and
+//! subtract the rotor's nominal travel `c_dot* T`. Because the drive is a
+//! pure travelling wave and the ring is uniform, `P` does not depend on when
+//! it is applied: the steady motion is a fixed point of it, and the
+//! eigenvalues `mu` of its derivative are the Floquet multipliers. A mode
+//! grows at `ln|mu| / T` (1/s); in the wave frame it turns at
+//! `arg(mu) / (2 pi T)` (Hz), which in the lab is that plus or minus
+//! `j Omega / (2 pi n)` for harmonic `j` (forward or backward travelling).
+//!
+//! # Numerics
+//! * The state is the transient's without its energy accumulators (they
+//!   integrate powers and feed nothing back): both bodies' coordinates and
+//!   velocities, the rotor position and speed, the points' shear.
+//! * The fixed point: the steady fields at lab time 0, the points' shear
+//!   from zero, integrated over `settle_shifts` shifts (the points forget
+//!   their start within one pass through a wavelength: they relax freely for
+//!   ~50 `theta` between zones). The remaining residual `|P(z) - z|` (the
+//!   steady state is the continuum's, the points' orbit differs from it at
+//!   the order of the point spacing) is reported.
+//! * The derivative: central differences, one column per state component,
+//!   each run with the same fixed steps ([`FixedStepper`]), so the
+//!   differences are smooth in the perturbation. Eigenvalues: nalgebra's
+//!   real Schur form; eigenvectors of the reported modes by inverse
+//!   iteration in complex arithmetic.
+//! * One multiplier is 1 exactly on the orbit: the motion along it (a time
+//!   shift, which moves the lattice against the pattern). It is identified
+//!   by its eigenvector's alignment with the orbit's tangent and reported
+//!   apart, as a check.
+//! * Smooth friction only: the switched Coulomb law has no derivative at its
+//!   switches.
+
+use std::f64::consts::PI;
+
+use nalgebra::{Complex, DMatrix, DVector};
+use serde::Serialize;
+
+use super::SteadyState;
+use crate::integrate::FixedStepper;
+use crate::model::{FourierBasis, Model};
+use crate::sim::drive::{DriveWaveform, Excitation, Signal};
+use crate::sim::layer::TransientFriction;
+use crate::sim::system::{transient_friction, Layout};
+use crate::sim::{Load, MotorSystem};
+
+/// How the map and its derivative are computed.
+#[derive(Debug, Clone, Copy)]
+pub struct StabilityOptions {
+    /// Layer material points (default: the transient's, 64 per wavelength).
+    pub layer_points: Option<usize>,
+    /// Point shifts per map (`m`).
+    pub shifts: usize,
+    /// Fixed Dormand-Prince steps per point shift.
+    pub steps_per_shift: usize,
+    /// Shifts integrated from the steady fields before the map is taken
+    /// (default: one pass of every point through a wavelength and a half).
+    pub settle_shifts: Option<usize>,
+    /// Central-difference step, relative to each component's scale.
+    pub relative_perturbation: f64,
+    /// Modes reported (largest growth first).
+    pub reported_modes: usize,
+}
+
+impl Default for StabilityOptions {
+    fn default() -> Self {
+        Self {
+            layer_points: None,
+            shifts: 1,
+            steps_per_shift: 8,
+            settle_shifts: None,
+            relative_perturbation: 1e-6,
+            reported_modes: 8,
+        }
+    }
+}
+
+/// A body's largest harmonic in a mode.
+#[derive(Debug, Clone, Serialize)]
+pub struct HarmonicPart {
+    pub harmonic: usize,
+    /// Its share of the mode (displacement-equivalent squared amplitude).
+    pub share: f64,
+    /// Lab frequency (Hz) and travel of that harmonic's part: `forward`
+    /// (to +x), `backward`, or `standing` (the constant mode).
+    pub lab_frequency_hz: f64,
+    pub travel: &'static str,
+}
+
+/// One Floquet mode (one of each complex-conjugate pair).
+#[derive(Debug, Clone, Serialize)]
+pub struct FloquetMode {
+    pub multiplier_re: f64,
+    pub multiplier_im: f64,
+    /// `ln|mu| / T` (1/s): positive grows.
+    pub growth_rate_per_s: f64,
+    /// `arg(mu) / (2 pi T)` (Hz, in `[0, 1/(2T)]`).
+    pub wave_frame_frequency_hz: f64,
+    /// Where the mode lives: `stator`, `rotor` (largest harmonic), `layer`
+    /// (the points' shear) or `rigid` (rotor position and speed).
+    pub body: &'static str,
+    /// Harmonic of the largest share (structure only).
+    pub harmonic: usize,
+    /// That part's share of the mode (squared scaled amplitude).
+    pub share: f64,
+    /// Lab frequency of that harmonic's part (Hz) and its travel:
+    /// `forward` (to +x), `backward`, or `standing` (constant mode).
+    pub lab_frequency_hz: f64,
+    pub travel: &'static str,
+    /// The stator's and the rotor's largest harmonic.
+    pub stator_part: HarmonicPart,
+    pub rotor_part: HarmonicPart,
+    /// Shares of stator, rotor, layer points, rigid rotor.
+    pub stator_share: f64,
+    pub rotor_share: f64,
+    pub layer_share: f64,
+    pub rigid_share: f64,
+}
+
+/// The stability of one steady state.
+#[derive(Debug, Clone, Serialize)]
+pub struct StabilityReport {
+    /// No mode grows (the orbit's own neutral mode aside).
+    pub stable: bool,
+    pub layer_points: usize,
+    pub shifts: usize,
+    pub map_time_s: f64,
+    pub state_dimension: usize,
+    /// `|P(z) - z|`, scaled, largest component: how far the linearization
+    /// point is from the discrete motor's periodic motion.
+    pub orbit_residual: f64,
+    /// The multiplier of the motion along the orbit (1 on the orbit).
+    pub neutral_multiplier: f64,
+    /// Alignment of its eigenvector with the orbit's tangent (1: parallel).
+    pub neutral_alignment: f64,
+    /// The largest growth rate of the other modes (1/s).
+    pub largest_growth_rate_per_s: f64,
+    pub modes: Vec<FloquetMode>,
+    /// Points free over the whole map (left out of the eigenproblem) and
+    /// the mean modulus of their decay over the map (`e^{-T/theta}`).
+    pub free_points: usize,
+    pub free_point_multiplier: f64,
+    /// Every multiplier of the motor's block `(re, im)`, the conjugates included.
+    #[serde(skip)]
+    pub multipliers: Vec<(f64, f64)>,
+    /// Fixed steps per map.
+    pub steps_per_map: usize,
+    pub rhs_evaluations: u64,
+    pub wall_s: f64,
+}
+
+/// The map `P` and what it needs.
+struct FloquetMap<'m> {
+    system: MotorSystem<'m>,
+    layout: Layout,
+    stepper: FixedStepper,
+    /// Floquet state dimension (the transient's without accumulators).
+    n: usize,
+    full: Vec<f64>,
+    shifts: usize,
+    steps: usize,
+    map_time_s: f64,
+    /// `s j Omega / n` per harmonic j (rad/s).
+    omega: f64,
+    direction: f64,
+    n_op: usize,
+    rotor_speed_m_s: f64,
+    /// Renumbering direction: `+1` when the wave outruns the rotor.
+    drift_sign: isize,
+}
+
+impl FloquetMap<'_> {
+    /// `z <- P(z)` over `shifts` shifts (`time` the integration time).
+    fn apply(&mut self, z: &mut [f64], shifts: usize, time: f64, steps: usize) {
+        let n = self.n;
+        self.full[..n].copy_from_slice(z);
+        self.full[n..].fill(0.0);
+        self.stepper
+            .advance(&mut self.system, 0.0, time, steps, &mut self.full);
+        z.copy_from_slice(&self.full[..n]);
+        self.to_base_frame(z, shifts, time);
+    }
+
+    /// Turns the harmonics back by the wave's travel over `time`, renumbers
+    /// the points by `shifts` and removes the rotor's nominal travel.
+    fn to_base_frame(&self, z: &mut [f64], shifts: usize, time: f64) {
+        let l = &self.layout;
+        for (range, dim) in [
+            (l.qs(), l.ns),
+            (l.qr(), l.nr),
+            (l.vs(), l.ns),
+            (l.vr(), l.nr),
+        ] {
+            let o = range.start;
+            for j in 1..=(dim - 1) / 2 {
+                let phi = self.direction * j as f64 * self.omega * time / self.n_op as f64;
+                let (sn, cs) = phi.sin_cos();
+                let (ic, is) = (
+                    o + FourierBasis::cos_index(j),
+                    o + FourierBasis::sin_index(j),
+                );
+                let (a, b) = (z[ic], z[is]);
+                // (a + i b) e^{-i phi}
+                z[ic] = a * cs + b * sn;
+                z[is] = b * cs - a * sn;
+            }
+        }
+        z[l.c()] -= self.rotor_speed_m_s * time;
+        let p = l.points;
+        if p > 0 && shifts > 0 {
+            let s = l.shear().start;
+            let old: Vec<f64> = z[s..s + p].to_vec();
+            let m = shifts as isize * self.drift_sign;
+            for k in 0..p {
+                let from = (k as isize + m).rem_euclid(p as isize) as usize;
+                z[s + k] = old[from];
+            }
+        }
+    }
+}
+
+fn scales(
+    layout: &Layout,
+    z: &[f64],
+    amplitude_m: f64,
+    omega: f64,
+    spacing_m: f64,
+    drift_m_s: f64,
+) -> Vec<f64> {
+    let mut s = vec![0.0; layout.dim() - crate::sim::system::ENERGY_NAMES.len()];
+    let a = amplitude_m.max(1e-9);
+    for i in layout.qs().chain(layout.qr()) {
+        s[i] = a;
+    }
+    for i in layout.vs().chain(layout.vr()) {
+        s[i] = a * omega;
+    }
+    s[layout.c()] = spacing_m;
+    s[layout.cd()] = drift_m_s.abs().max(a * omega) * 1e-3;
+    let shear_max = z[layout.shear()]
+        .iter()
+        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    for i in layout.shear() {
+        s[i] = shear_max.max(1e-3 * a);
+    }
+    s
+}
+
+/// Errors of the stability analysis.
+#[derive(Debug, thiserror::Error)]
+pub enum StabilityError {
+    #[error("stability: {0}")]
+    Input(String),
+}
+
+/// Floquet multipliers of the transient motor about the steady state.
+pub fn analyze(
+    model: &Model,
+    state: &SteadyState,
+    options: &StabilityOptions,
+) -> Result<StabilityReport, StabilityError> {
+    let started = std::time::Instant::now();
+    let friction =
+        transient_friction(&model.scenario).map_err(|e| StabilityError::Input(e.to_string()))?;
+    if matches!(friction, TransientFriction::CoulombSwitched { .. }) {
+        return Err(StabilityError::Input(
+            "friction.law = coulomb: the switched law has no derivative at its stick/slip switches; use law = \"smoothed\" for the stability of its steady states".into(),
+        ));
+    }
+    if options.shifts == 0 || options.steps_per_shift == 0 {
+        return Err(StabilityError::Input(format!(
+            "shifts = {}, steps_per_shift = {}: both must be at least 1",
+            options.shifts, options.steps_per_shift
+        )));
+    }
+    let op = &state.point;
+    let points = options.layer_points.unwrap_or(64 * model.geometry.n_waves);
+    let excitation = Excitation {
+        frequency_hz: Signal::constant(op.frequency_hz),
+        voltage_a_v: Signal::constant(op.voltage_a_v),
+        voltage_b_v: Signal::constant(op.voltage_b_v),
+        phase_deg: Signal::constant(op.phase_deg),
+        start_phase_rad: 0.0,
+        waveform: DriveWaveform::Sine,
+    };
+    let load = match op.load {
+        super::SteadyLoad::Speed { speed_rpm } => Load::Speed(Signal::constant(speed_rpm)),
+        super::SteadyLoad::Torque { torque_nm } => Load::Torque(Signal::constant(torque_nm)),
+    };
+    let mut system = MotorSystem::with_friction(model, excitation, load, points, friction)
+        .map_err(|e| StabilityError::Input(e.to_string()))?;
+    system.preload_n = Signal::constant(op.preload_n);
+    let layout = system.layout;
+    let n = layout.dim() - crate::sim::system::ENERGY_NAMES.len();
+    let spacing_m = model.geometry.model_length_m / points as f64;
+    let drift = state.wave_speed_m_s - state.rotor_speed_m_s;
+    if drift.abs() < 1e-9 * state.wave_speed_m_s.abs() {
+        return Err(StabilityError::Input(format!(
+            "rotor speed {} m/s equals the wave speed: the points do not drift through the zones",
+            state.rotor_speed_m_s
+        )));
+    }
+    let shift_time = spacing_m / drift.abs();
+    let omega = 2.0 * PI * op.frequency_hz;
+    let mut map = FloquetMap {
+        system,
+        layout,
+        stepper: FixedStepper::new(layout.dim()),
+        n,
+        full: vec![0.0; layout.dim()],
+        shifts: options.shifts,
+        steps: options.shifts * options.steps_per_shift,
+        map_time_s: options.shifts as f64 * shift_time,
+        omega,
+        direction: state.wave_direction,
+        n_op: model.geometry.n_waves,
+        rotor_speed_m_s: state.rotor_speed_m_s,
+        drift_sign: if drift > 0.0 { 1 } else { -1 },
+    };
+
+    // The linearization point.
+    let mut z = vec![0.0; n];
+    z[layout.qs()].copy_from_slice(&state.stator_q_m);
+    z[layout.vs()].copy_from_slice(&state.stator_qdot_m_s);
+    z[layout.qr()].copy_from_slice(&state.rotor_q_m);
+    z[layout.vr()].copy_from_slice(&state.rotor_qdot_m_s);
+    z[layout.cd()] = state.rotor_speed_m_s;
+    let settle = options
+        .settle_shifts
+        .unwrap_or(3 * points / (2 * model.geometry.n_waves));
+    map.apply(
+        &mut z,
+        settle,
+        settle as f64 * shift_time,
+        settle * options.steps_per_shift,
+    );
+    let amplitude = state.report.operating_amplitude_m;
+    let scale = scales(&layout, &z, amplitude, omega, spacing_m, drift);
+
+    let (shifts, time, steps) = (map.shifts, map.map_time_s, map.steps);
+    let mut pz = z.clone();
+    map.apply(&mut pz, shifts, time, steps);
+    let orbit_residual = pz
+        .iter()
+        .zip(&z)
+        .zip(&scale)
+        .map(|((a, b), s)| ((a - b) / s).abs())
+        .fold(0.0, f64::max);
+
+    // The scaled derivative by central differences.
+    let mut jac = DMatrix::<f64>::zeros(n, n);
+    let mut plus = vec![0.0; n];
+    let mut minus = vec![0.0; n];
+    let eps = options.relative_perturbation;
+    for col in 0..n {
+        let h = eps * scale[col];
+        plus.copy_from_slice(&z);
+        plus[col] += h;
+        map.apply(&mut plus, shifts, time, steps);
+        minus.copy_from_slice(&z);
+        minus[col] -= h;
+        map.apply(&mut minus, shifts, time, steps);
+        for row in 0..n {
+            jac[(row, col)] = (plus[row] - minus[row]) / (2.0 * eps) / scale[row];
+        }
+    }
+
+    // The orbit's tangent (scaled): the map's start moved by a small time.
+    let tau = time / steps as f64;
+    let mut moved = z.clone();
+    map.apply(&mut moved, 0, tau, 1);
+    // Without renumbering, the lattice moved by drift * tau against the
+    // pattern; the rotor position carries that offset.
+    moved[layout.c()] -= drift * tau;
+    let tangent: Vec<f64> = moved
+        .iter()
+        .zip(&z)
+        .zip(&scale)
+        .map(|((a, b), s)| (a - b) / s)
+        .collect();
+
+    // Points free over the whole map are decoupled: a perturbation of one
+    // only decays (`u' = -u / theta`) into its renumbered slot and acts on
+    // nothing, and it reaches the next zone ~50 theta later, damped by
+    // e^-50. Their columns are dropped (what remains is the motor's block;
+    // the dropped chain would be a nearly nilpotent cycle, the worst case
+    // for the QR iteration).
+    let shear = layout.shear();
+    let mut active: Vec<usize> = Vec::with_capacity(n);
+    let mut free_multipliers = Vec::new();
+    for col in 0..n {
+        if !shear.contains(&col) {
+            active.push(col);
+            continue;
+        }
+        let column = jac.column(col);
+        let norm = column.norm();
+        let outside: f64 = (0..n)
+            .filter(|r| !shear.contains(r))
+            .map(|r| column[r].abs())
+            .fold(0.0, f64::max);
+        let nonzero_points = shear.clone().filter(|&r| column[r] != 0.0).count();
+        if outside <= 1e-14 * norm && nonzero_points == 1 {
+            free_multipliers.push(norm);
+        } else {
+            active.push(col);
+        }
+    }
+    let na = active.len();
+    let jac_a = jac.select_rows(&active).select_columns(&active);
+    let schur = nalgebra::linalg::Schur::try_new(jac_a.clone(), f64::EPSILON, 1000 * na)
+        .ok_or_else(|| {
+            StabilityError::Input(format!(
+                "the real Schur form of the {na} x {na} map derivative did not converge"
+            ))
+        })?;
+    let eigenvalues = schur.complex_eigenvalues();
+    let mut candidates: Vec<Complex<f64>> = eigenvalues
+        .iter()
+        .copied()
+        .filter(|m| m.im >= 0.0)
+        .collect();
+    candidates.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
+
+    let lu_of = |mu: Complex<f64>| {
+        let shift = mu + Complex::new(1e-10 * mu.norm().max(1e-300), 0.0);
+        let mut a = jac_a.map(|v| Complex::new(v, 0.0));
+        for i in 0..na {
+            a[(i, i)] -= shift;
+        }
+        a.lu()
+    };
+    // Inverse iteration in the active block, returned on the full state.
+    let eigenvector = |mu: Complex<f64>| -> DVector<Complex<f64>> {
+        let lu = lu_of(mu);
+        let mut x = DVector::from_fn(na, |i, _| Complex::new(1.0 + (i % 7) as f64 * 0.1, 0.0));
+        for _ in 0..3 {
+            if let Some(y) = lu.solve(&x) {
+                let norm = y.norm();
+                x = y / Complex::new(norm.max(1e-300), 0.0);
+            }
+        }
+        let mut full = DVector::from_element(n, Complex::new(0.0, 0.0));
+        for (k, &i) in active.iter().enumerate() {
+            full[i] = x[k];
+        }
+        full
+    };
+
+    // The neutral mode: among the real multipliers near 1, the one whose
+    // eigenvector lines up with the tangent.
+    // (on the motor's block: the free points' part is not in the eigenvectors)
+    let tangent_norm = active
+        .iter()
+        .map(|&i| tangent[i] * tangent[i])
+        .sum::<f64>()
+        .sqrt();
+    let mut neutral: Option<(usize, f64)> = None;
+    for (idx, mu) in candidates.iter().enumerate() {
+        if (mu - Complex::new(1.0, 0.0)).norm() > 0.05 || mu.im.abs() > 1e-6 {
+            continue;
+        }
+        let x = eigenvector(*mu);
+        let dot: Complex<f64> = x.iter().zip(&tangent).map(|(a, &b)| a * b).sum();
+        let align = dot.norm() / (x.norm() * tangent_norm).max(1e-300);
+        if neutral.is_none_or(|(_, a)| align > a) {
+            neutral = Some((idx, align));
+        }
+    }
+
+    let mut modes = Vec::new();
+    let mut largest = f64::NEG_INFINITY;
+    for (idx, mu) in candidates.iter().enumerate() {
+        if Some(idx) == neutral.map(|(i, _)| i) {
+            continue;
+        }
+        let growth = mu.norm().ln() / time;
+        largest = largest.max(growth);
+        if modes.len() < options.reported_modes {
+            let x = eigenvector(*mu);
+            modes.push(describe_mode(
+                &layout,
+                *mu,
+                growth,
+                time,
+                &x,
+                &scale,
+                omega,
+                state.wave_direction,
+                model.geometry.n_waves,
+            ));
+        }
+    }
+    let (neutral_multiplier, neutral_alignment) = match neutral {
+        Some((i, a)) => (candidates[i].re, a),
+        None => (f64::NAN, 0.0),
+    };
+    Ok(StabilityReport {
+        stable: largest < 0.0,
+        layer_points: points,
+        shifts,
+        map_time_s: time,
+        state_dimension: na,
+        orbit_residual,
+        neutral_multiplier,
+        neutral_alignment,
+        largest_growth_rate_per_s: largest,
+        modes,
+        multipliers: eigenvalues.iter().map(|m| (m.re, m.im)).collect(),
+        free_points: free_multipliers.len(),
+        free_point_multiplier: if free_multipliers.is_empty() {
+            f64::NAN
+        } else {
+            free_multipliers.iter().sum::<f64>() / free_multipliers.len() as f64
+        },
+        steps_per_map: steps,
+        rhs_evaluations: map.stepper.rhs_evaluations,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn describe_mode(
+    layout: &Layout,
+    mu: Complex<f64>,
+    growth: f64,
+    time: f64,
+    x: &DVector<Complex<f64>>,
+    scale: &[f64],
+    omega: f64,
+    direction: f64,
+    n_op: usize,
+) -> FloquetMode {
+    // Displacement-equivalent parts (m): velocities over the drive's
+    // angular frequency, so a harmonic's share does not depend on the phase.
+    let part = |i: usize| -> f64 {
+        let per_unit = if layout.vs().contains(&i) || layout.vr().contains(&i) || i == layout.cd() {
+            scale[i] / omega
+        } else {
+            scale[i]
+        };
+        (x[i] * per_unit).norm_sqr()
+    };
+    let e = |r: std::ops::Range<usize>| r.map(part).sum::<f64>();
+    let stator = e(layout.qs()) + e(layout.vs());
+    let rotor = e(layout.qr()) + e(layout.vr());
+    let layer = e(layout.shear());
+    let rigid = part(layout.c()) + part(layout.cd());
+    let total = (stator + rotor + layer + rigid).max(1e-300);
+    let wave_frame = mu.arg() / time;
+    let i_unit = Complex::new(0.0, 1.0);
+    let largest_harmonic = |q: usize, v: usize, dim: usize| -> HarmonicPart {
+        let mut best = (0usize, -1.0);
+        for j in 0..=(dim - 1) / 2 {
+            let idx: Vec<usize> = if j == 0 {
+                vec![q, v]
+            } else {
+                let (c, s) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
+                vec![q + c, q + s, v + c, v + s]
+            };
+            let h: f64 = idx.into_iter().map(part).sum();
+            if h > best.1 {
+                best = (j, h);
+            }
+        }
+        let j = best.0;
+        let (lab, travel) = if j == 0 {
+            (wave_frame.abs(), "standing")
+        } else {
+            // (q_c + i q_s) of the real mode holds e^{+i w t} with
+            // (x_c + i x_s)/2 and e^{-i w t} with (conj x_c + i conj x_s)/2;
+            // the lab adds the wave's turn s j Omega / n.
+            let (c, s) = (
+                q + FourierBasis::cos_index(j),
+                q + FourierBasis::sin_index(j),
+            );
+            let plus = (x[c] + i_unit * x[s]).norm();
+            let minus = (x[c].conj() + i_unit * x[s].conj()).norm();
+            let turn = direction * j as f64 * omega / n_op as f64;
+            let w = if plus >= minus {
+                wave_frame + turn
+            } else {
+                -wave_frame + turn
+            };
+            (w.abs(), if w >= 0.0 { "forward" } else { "backward" })
+        };
+        HarmonicPart {
+            harmonic: j,
+            share: best.1 / total,
+            lab_frequency_hz: lab / (2.0 * PI),
+            travel,
+        }
+    };
+    let stator_part = largest_harmonic(layout.qs().start, layout.vs().start, layout.ns);
+    let rotor_part = largest_harmonic(layout.qr().start, layout.vr().start, layout.nr);
+    let (body, named) = if stator + rotor < 1e-6 * total {
+        (if rigid > layer { "rigid" } else { "layer" }, None)
+    } else if stator_part.share >= rotor_part.share {
+        ("stator", Some(&stator_part))
+    } else {
+        ("rotor", Some(&rotor_part))
+    };
+    let (harmonic, share, lab_hz, travel) = match named {
+        Some(p) => (p.harmonic, p.share, p.lab_frequency_hz, p.travel),
+        None => (
+            0,
+            (layer.max(rigid)) / total,
+            wave_frame.abs() / (2.0 * PI),
+            "standing",
+        ),
+    };
+    FloquetMode {
+        multiplier_re: mu.re,
+        multiplier_im: mu.im,
+        growth_rate_per_s: growth,
+        wave_frame_frequency_hz: wave_frame / (2.0 * PI),
+        body,
+        harmonic,
+        share,
+        lab_frequency_hz: lab_hz,
+        travel,
+        stator_part: stator_part.clone(),
+        rotor_part: rotor_part.clone(),
+        stator_share: stator / total,
+        rotor_share: rotor / total,
+        layer_share: layer / total,
+        rigid_share: rigid / total,
+    }
+}

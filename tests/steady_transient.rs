@@ -158,3 +158,81 @@ fn floquet_growth_rate_matches_the_transient() {
         assert!(rel(h.frequency_hz.unwrap(), f_expected) < 0.01);
     }
 }
+
+/// A quasi-static sweep down in time jumps where the continuation's branch
+/// turns back: the one-wavelength motor (no parametric pair; the same
+/// steady states as three wavelengths, `steady_contact`) at 0.1 N m, started
+/// on its steady state at 40 kHz, swept down at 100 Hz/ms. The envelope
+/// climbs the upper branch, peaks and collapses; the collapse (the first
+/// period below half of the peak) must lie within 1 % in frequency of the
+/// turning point the continuation locates for a sweep down. Measured: peak
+/// 11.49 um at 39.20 kHz (the steady crest, 15.56 um, sits at the fold
+/// itself, where the approach slows down critically: a finite sweep rate
+/// leaves the crest before reaching it), collapse at 39027.6 Hz, 0.34 %
+/// below the turning point at 39161.45 Hz. About 40 s.
+#[test]
+#[ignore]
+fn sweep_down_in_time_jumps_at_the_turning_point() {
+    use usm::scenario::{Quantity, ScheduleEntry};
+    use usm::steady::continuation::{ContinuationOptions, Parameter};
+    use usm::steady::SteadyLoad;
+    let model = one_wave_model();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    op.load = SteadyLoad::Torque { torque_nm: 0.1 };
+    op.frequency_hz = 40e3;
+    let st = solver.solve_swept_down(&op, 5e3).unwrap();
+    let o = ContinuationOptions {
+        parameter: Parameter::FrequencyHz,
+        start: 40e3,
+        end: 38e3,
+        points: 40,
+        max_steps: 4000,
+        corrector_iterations: 15,
+        max_turning_points: 1,
+    };
+    let branch = solver.continuation(&op, &o, Some(&st.unknowns)).unwrap();
+    let jump = branch.jumps(-1.0);
+    let turn = jump.first().expect("a sweep down jumps");
+    let (f_turn, amp_turn) = (turn.parameter, turn.from_amplitude_m);
+
+    let (t0, rate_hz_s) = (0.5e-3, -1e5);
+    let ramp_s = 2e3 / -rate_hz_s;
+    let mut sc = st.scenario(&model.scenario);
+    sc.schedule.push(ScheduleEntry {
+        time_s: t0,
+        quantity: Quantity::FrequencyHz,
+        value: 38e3,
+        ramp_s,
+    });
+    sc.simulation.duration_s = t0 + ramp_s;
+    let swept = usm::model::Model::build(&sc).unwrap();
+    let mut options = RunOptions::from_model(&swept);
+    options.show_progress = false;
+    let out = std::env::temp_dir().join(format!("usm-sweep-down-{}.mcap", std::process::id()));
+    let summary = run(&swept, &options, &out).unwrap();
+    assert_eq!(summary.status, "completed");
+    let tr = analyze(&out, &AnalysisOptions::default()).unwrap();
+    let _ = std::fs::remove_file(&out);
+    // The envelope climbs the upper branch towards the turning point's
+    // amplitude, then collapses: the first period below half of it after
+    // the largest.
+    let top = (0..tr.envelope_m.len())
+        .max_by(|&a, &b| tr.envelope_m[a].total_cmp(&tr.envelope_m[b]))
+        .unwrap();
+    println!(
+        "largest envelope {:.3} um at {:.5} s",
+        tr.envelope_m[top] * 1e6,
+        tr.period_end_s[top]
+    );
+    let k = (top..tr.envelope_m.len())
+        .find(|&i| tr.envelope_m[i] < 0.5 * tr.envelope_m[top])
+        .expect("the envelope collapses");
+    let t_jump = tr.period_end_s[k];
+    let f_jump = 40e3 + rate_hz_s * (t_jump - t0);
+    println!(
+        "turning point {f_turn:.2} Hz at {:.3} um; the sweep in time collapses at {f_jump:.2} Hz ({t_jump:.5} s)",
+        amp_turn * 1e6
+    );
+    assert!(f_jump <= f_turn + 0.01 * f_turn && rel(f_jump, f_turn) < 0.01);
+}

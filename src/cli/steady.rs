@@ -115,6 +115,78 @@ struct SweepOutput<'a> {
     steps: usize,
     contact_evaluations: usize,
     points: Vec<(f64, bool, &'a SteadyReport)>,
+    /// Per point, with `--stability`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    stability: Vec<PointStability>,
+}
+
+/// A branch point's stability (`--stability`).
+#[derive(serde::Serialize, Clone)]
+struct PointStability {
+    stable: Option<bool>,
+    largest_growth_rate_per_s: Option<f64>,
+    leading_mode: Option<crate::steady::stability::FloquetMode>,
+    error: Option<String>,
+}
+
+/// The stability of every branch point, in parallel over the cores.
+fn branch_stability(
+    model: &Model,
+    solver: &mut SteadySolver,
+    start_op: &OperatingPoint,
+    branch: &Branch,
+    points: Option<usize>,
+    steps: Option<usize>,
+    quiet: bool,
+) -> Result<Vec<PointStability>, CliError> {
+    use rayon::prelude::*;
+    let states: Vec<Result<crate::steady::SteadyState, String>> = branch
+        .points
+        .iter()
+        .map(|p| {
+            let op = branch.parameter.apply(start_op, p.parameter);
+            solver.state_at(&op, &p.unknowns).map_err(|e| e.to_string())
+        })
+        .collect();
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(states.len() as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "stability {bar:30} {pos}/{len} points, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let out: Vec<PointStability> = states
+        .par_iter()
+        .map(|st| {
+            let r = match st {
+                Ok(st) => stability_of(model, st, points, steps).map_err(|e| match e {
+                    CliError::Input(m) | CliError::Runtime(m) => m,
+                }),
+                Err(e) => Err(e.clone()),
+            };
+            bar.inc(1);
+            match r {
+                Ok(s) => PointStability {
+                    stable: Some(s.stable),
+                    largest_growth_rate_per_s: Some(s.largest_growth_rate_per_s),
+                    leading_mode: s.modes.first().cloned(),
+                    error: None,
+                },
+                Err(e) => PointStability {
+                    stable: None,
+                    largest_growth_rate_per_s: None,
+                    leading_mode: None,
+                    error: Some(e),
+                },
+            }
+        })
+        .collect();
+    bar.finish_and_clear();
+    Ok(out)
 }
 
 pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
@@ -235,6 +307,19 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         .continuation(&start_op, &o, Some(&start.unknowns))
         .map_err(runtime)?;
     let jumps = direction.map(|d| branch.jumps(d)).unwrap_or_default();
+    let stability = if args.stability {
+        branch_stability(
+            &model,
+            &mut solver,
+            &start_op,
+            &branch,
+            args.stability_points,
+            args.stability_steps,
+            args.json,
+        )?
+    } else {
+        Vec::new()
+    };
     let out = SweepOutput {
         parameter: parameter.name(),
         direction: args.direction.as_deref(),
@@ -251,12 +336,14 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             .iter()
             .map(|p| (p.parameter, p.turning_point, &p.report))
             .collect(),
+        stability,
     };
     if let Some(csv) = &args.csv {
         write_csv(csv, &out.points, parameter.name())?;
     }
     if let Some(dir) = &args.plot {
-        for f in plot_branch(&branch, dir)? {
+        let stable: Vec<Option<bool>> = out.stability.iter().map(|s| s.stable).collect();
+        for f in plot_branch(&branch, &stable, dir)? {
             if !args.json {
                 println!("wrote {}", f.display());
             }
@@ -415,9 +502,18 @@ fn sweep_text(o: &SweepOutput) -> String {
         "P_out W",
         "contact"
     );
-    for (p, tp, r) in &o.points {
+    for (k, (p, tp, r)) in o.points.iter().enumerate() {
+        let verdict = match o.stability.get(k) {
+            None => String::new(),
+            Some(PointStability {
+                stable: Some(st),
+                largest_growth_rate_per_s: Some(g),
+                ..
+            }) => format!("  {} {g:.0} 1/s", if *st { "stable" } else { "UNSTABLE" }),
+            Some(x) => format!("  stability failed: {}", x.error.as_deref().unwrap_or("")),
+        };
         s.push_str(&format!(
-            "{:>12.4}  {:>10.4}  {:>10.5}  {:>10.5}  {:>10.4}  {:>10.4}  {:>8.4}{}\n",
+            "{:>12.4}  {:>10.4}  {:>10.5}  {:>10.5}  {:>10.4}  {:>10.4}  {:>8.4}{}{verdict}\n",
             p,
             r.speed_rpm,
             r.torque_nm,
@@ -516,7 +612,11 @@ type FigureSpec = (
 /// Plots of a branch: the characteristic (torque over speed) or the resonance
 /// curve (amplitude and speed over frequency), turning points marked. No
 /// stability is computed yet, so the whole branch is drawn alike.
-fn plot_branch(branch: &Branch, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+fn plot_branch(
+    branch: &Branch,
+    stable: &[Option<bool>],
+    dir: &Path,
+) -> Result<Vec<PathBuf>, CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
     let pts = &branch.points;
@@ -573,6 +673,7 @@ fn plot_branch(branch: &Branch, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
             yl,
             &data,
             &marks,
+            stable,
         )
         .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", svg.display())))?;
         written.push(svg);
@@ -584,6 +685,7 @@ fn plot_branch(branch: &Branch, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
             yl,
             &data,
             &marks,
+            stable,
         )
         .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", png.display())))?;
         written.push(png);
@@ -598,6 +700,7 @@ fn draw<DB: DrawingBackend>(
     y_label: &str,
     data: &[(f64, f64)],
     marks: &[usize],
+    stable: &[Option<bool>],
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
@@ -615,10 +718,66 @@ where
         .x_desc(x_label)
         .y_desc(y_label)
         .draw()?;
-    chart
-        .draw_series(LineSeries::new(data.iter().copied(), BLUE.stroke_width(2)))?
-        .label("steady branch (stability not computed)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+    if stable.len() != data.len() {
+        chart
+            .draw_series(LineSeries::new(data.iter().copied(), BLUE.stroke_width(2)))?
+            .label("steady branch (stability not computed)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+    } else {
+        // Segments between points of the same verdict: stable solid blue,
+        // unstable dashed orange, unknown grey.
+        let orange = RGBColor(230, 120, 0);
+        let mut labelled = [false; 3];
+        let mut i = 0;
+        while i + 1 < data.len() {
+            let kind = stable[i];
+            let mut j = i + 1;
+            while j + 1 < data.len() && stable[j] == kind {
+                j += 1;
+            }
+            let seg: Vec<(f64, f64)> = data[i..=j].to_vec();
+            let slot = match kind {
+                Some(true) => 0,
+                Some(false) => 1,
+                None => 2,
+            };
+            let first = !labelled[slot];
+            labelled[slot] = true;
+            match kind {
+                Some(true) => {
+                    let a = chart.draw_series(LineSeries::new(seg, BLUE.stroke_width(2)))?;
+                    if first {
+                        a.label("stable").legend(|(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(2))
+                        });
+                    }
+                }
+                Some(false) => {
+                    let a = chart.draw_series(DashedLineSeries::new(
+                        seg,
+                        6,
+                        4,
+                        orange.stroke_width(2),
+                    ))?;
+                    if first {
+                        a.label("unstable (a harmonic grows)")
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 16, y)], orange.stroke_width(2))
+                            });
+                    }
+                }
+                None => {
+                    let a = chart.draw_series(LineSeries::new(seg, RGBColor(150, 150, 150)))?;
+                    if first {
+                        a.label("stability failed").legend(|(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(150, 150, 150))
+                        });
+                    }
+                }
+            }
+            i = j;
+        }
+    }
     chart
         .draw_series(
             marks

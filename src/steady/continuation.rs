@@ -39,7 +39,8 @@ impl Parameter {
         }
     }
 
-    fn apply(self, op: &OperatingPoint, value: f64) -> OperatingPoint {
+    /// `op` with this parameter set to `value`.
+    pub fn apply(self, op: &OperatingPoint, value: f64) -> OperatingPoint {
         let mut o = *op;
         match self {
             Parameter::FrequencyHz => o.frequency_hz = value,

@@ -928,6 +928,18 @@ impl<'m> SteadySolver<'m> {
         self.finish(&fr, op, &x, iterations)
     }
 
+    /// The state at given unknowns without iterating (a converged point of a
+    /// branch, turning points included, where a Newton solve at fixed
+    /// parameter would meet a singular Jacobian).
+    pub fn state_at(
+        &mut self,
+        op: &OperatingPoint,
+        unknowns: &[f64],
+    ) -> Result<SteadyState, SteadyError> {
+        let fr = self.frame(op)?;
+        self.finish(&fr, op, unknowns, 0)
+    }
+
     /// Puts the constant modes on the axial balance for the other unknowns
     /// held fixed: with the gap `g = q_r0 - q_s0` (the normal force `N(g)`
     /// falls with it) the constant-mode equations read

@@ -30,6 +30,10 @@
 //! input power `V . I`; forces, currents and powers reported for the full
 //! ring (model values divided by the ring fraction), as the recorder does.
 
+/// Residual accepted when Newton finds no descent: the resultants' noise
+/// floor near full contact (the continuation's corrector stops there too).
+pub const NOISE_FLOOR_TOLERANCE: f64 = 1e-9;
+
 pub mod continuation;
 pub mod stability;
 
@@ -1167,6 +1171,12 @@ impl<'m> SteadySolver<'m> {
                     break;
                 }
                 t *= 0.5;
+            }
+            // No descent below the contact solver's noise floor (~1e-10
+            // relative near full contact): the state is converged as far
+            // as the resultants allow; its residual is reported.
+            if !accepted && norm <= NOISE_FLOOR_TOLERANCE {
+                return Ok(it);
             }
             if !accepted {
                 return Err(SteadyError::NotConverged {

@@ -54,6 +54,7 @@ fn lifted_rotor_multipliers_are_the_free_modes() {
     let so = StabilityOptions {
         settle_shifts: Some(0),
         relative_perturbation: 1e-3,
+        scheme: usm::integrate::Method::Dopri5,
         ..Default::default()
     };
     let rep = analyze(&model, &st, &so).unwrap();
@@ -183,7 +184,7 @@ fn operating_point_has_a_neutral_orbit_mode_and_the_parametric_pair() {
 
     // The leading mode: the three-wave pair (j_a + j_b = n), growing.
     let m = &fine.modes[0];
-    assert!(!fine.stable && m.growth_rate_per_s > 0.0);
+    assert!(fine.reliable && !fine.stable && m.growth_rate_per_s > 0.0);
     let n = model.geometry.n_waves;
     let (js, jr) = (m.stator_part.harmonic, m.rotor_part.harmonic);
     assert!(
@@ -207,9 +208,10 @@ fn one_wavelength_operating_point_is_stable() {
     let st = operating_state(&model);
     let rep = analyze(&model, &st, &StabilityOptions::default()).unwrap();
     assert!(
-        rep.stable,
+        rep.reliable && rep.stable,
         "largest growth {} 1/s: {:?}",
-        rep.largest_growth_rate_per_s, rep.modes[0]
+        rep.largest_growth_rate_per_s,
+        rep.modes[0]
     );
     assert!(rep.neutral_alignment > 0.99);
     assert!((rep.neutral_multiplier - 1.0).abs() < 1e-5);

@@ -170,6 +170,15 @@ fn branch_stability(
             };
             bar.inc(1);
             match r {
+                Ok(s) if !s.reliable => PointStability {
+                    stable: None,
+                    largest_growth_rate_per_s: Some(s.largest_growth_rate_per_s),
+                    leading_mode: s.modes.first().cloned(),
+                    error: Some(format!(
+                        "orbit residual {:.1e}: the linearization point is off the orbit",
+                        s.orbit_residual
+                    )),
+                },
                 Ok(s) => PointStability {
                     stable: Some(s.stable),
                     largest_growth_rate_per_s: Some(s.largest_growth_rate_per_s),
@@ -382,7 +391,11 @@ fn stability_of(
 fn stability_text(s: &StabilityReport) -> String {
     let mut out = format!(
         "stability        {} (largest growth rate {:.1} 1/s; Floquet map over {} point shift(s), {:.3} us, {} layer points, state {}, orbit residual {:.1e}, neutral multiplier {:.9} aligned {:.4}; {:.1} s)\n",
-        if s.stable { "STABLE" } else { "UNSTABLE" },
+        match (s.reliable, s.stable) {
+            (false, _) => "NOT RELIABLE (the linearization point is off the orbit)",
+            (true, true) => "STABLE",
+            (true, false) => "UNSTABLE",
+        },
         s.largest_growth_rate_per_s,
         s.shifts,
         s.map_time_s * 1e6,
@@ -510,7 +523,7 @@ fn sweep_text(o: &SweepOutput) -> String {
                 largest_growth_rate_per_s: Some(g),
                 ..
             }) => format!("  {} {g:.0} 1/s", if *st { "stable" } else { "UNSTABLE" }),
-            Some(x) => format!("  stability failed: {}", x.error.as_deref().unwrap_or("")),
+            Some(x) => format!("  stability unknown: {}", x.error.as_deref().unwrap_or("")),
         };
         s.push_str(&format!(
             "{:>12.4}  {:>10.4}  {:>10.5}  {:>10.5}  {:>10.4}  {:>10.4}  {:>8.4}{}{verdict}\n",
@@ -769,7 +782,7 @@ where
                 None => {
                     let a = chart.draw_series(LineSeries::new(seg, RGBColor(150, 150, 150)))?;
                     if first {
-                        a.label("stability failed").legend(|(x, y)| {
+                        a.label("stability not reliable").legend(|(x, y)| {
                             PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(150, 150, 150))
                         });
                     }

@@ -23,23 +23,41 @@ use std::fmt;
 use events::{DenseView, EventWork, ScanParams};
 use rk::Trial;
 
-/// Fixed-step integration (the Dormand-Prince 5 tableau, no error control,
-/// no events) for maps whose derivative is taken by finite differences: every
-/// perturbed run takes the same steps, so the differences are smooth in the
-/// perturbation (an adaptive step sequence would add its own jitter).
+/// Fixed-step integration (no error control, no events) for maps whose
+/// derivative is taken by finite differences: every perturbed run takes the
+/// same steps, so the differences are smooth in the perturbation (an
+/// adaptive step sequence would add its own jitter). Dormand-Prince 5 by
+/// default; the additive `Ark548` treats the system's implicit components
+/// (L-stable), for stiff ones that would bound an explicit fixed step.
 pub struct FixedStepper {
+    method: Method,
     k: Vec<f64>,
+    y_new: Vec<f64>,
     y_stage: Vec<f64>,
+    scratch: Vec<f64>,
+    ones: Vec<f64>,
     pub rhs_evaluations: u64,
 }
 
 impl FixedStepper {
     pub fn new(dim: usize) -> Self {
+        Self::with_method(dim, Method::Dopri5)
+    }
+
+    pub fn with_method(dim: usize, method: Method) -> Self {
         Self {
-            k: vec![0.0; 7 * dim],
+            method,
+            k: vec![0.0; rk::stage_count(method) * dim],
+            y_new: vec![0.0; dim],
             y_stage: vec![0.0; dim],
+            scratch: vec![0.0; dim],
+            ones: vec![1.0; dim],
             rhs_evaluations: 0,
         }
+    }
+
+    pub fn method(&self) -> Method {
+        self.method
     }
 
     /// Advances `y` from `t0` to `t1` in `steps` equal steps.
@@ -52,20 +70,44 @@ impl FixedStepper {
         y: &mut [f64],
     ) {
         let n = y.len();
-        self.k.resize(7 * n, 0.0);
-        self.y_stage.resize(n, 0.0);
+        self.k.resize(rk::stage_count(self.method) * n, 0.0);
+        for v in [&mut self.y_new, &mut self.y_stage, &mut self.scratch] {
+            v.resize(n, 0.0);
+        }
+        self.ones.resize(n, 1.0);
         let h = (t1 - t0) / steps.max(1) as f64;
         for i in 0..steps.max(1) {
             let t = t0 + i as f64 * h;
-            rk::fixed_dopri5_step(
+            if self.method == Method::Dopri5 {
+                rk::fixed_dopri5_step(
+                    system,
+                    t,
+                    h,
+                    y,
+                    &mut self.k,
+                    &mut self.y_stage,
+                    &mut self.rhs_evaluations,
+                );
+                continue;
+            }
+            system.rhs(t, y, &mut self.k[..n]);
+            self.rhs_evaluations += 1;
+            // The error estimate is not used: unit tolerances.
+            let _ = rk::attempt(
+                self.method,
                 system,
                 t,
                 h,
                 y,
                 &mut self.k,
+                &mut self.y_new,
                 &mut self.y_stage,
+                &mut self.scratch,
+                &self.ones,
+                &self.ones,
                 &mut self.rhs_evaluations,
             );
+            y.copy_from_slice(&self.y_new);
         }
     }
 }

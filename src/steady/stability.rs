@@ -54,6 +54,12 @@ use crate::sim::layer::TransientFriction;
 use crate::sim::system::{transient_friction, Layout};
 use crate::sim::{Load, MotorSystem};
 
+/// Largest orbit residual for a trusted verdict. Measured: 5.8e-4 at the
+/// 41 kHz operating point (the Floquet rate within 0.8 % of the transient's);
+/// 4.8e-2 at 43.8 kHz, 57 % contact, where a layer-dominated mode appears
+/// at 1e4 1/s that the transient, seeded the same way, does not show.
+pub const ORBIT_RESIDUAL_LIMIT: f64 = 1e-2;
+
 /// How the map and its derivative are computed.
 #[derive(Debug, Clone, Copy)]
 pub struct StabilityOptions {
@@ -70,6 +76,13 @@ pub struct StabilityOptions {
     pub relative_perturbation: f64,
     /// Modes reported (largest growth first).
     pub reported_modes: usize,
+    /// Fixed-step scheme of the map: `Dopri5` (default; its neutral
+    /// multiplier converges at the method's order: 4.7e-7 -> 1.9e-8 from 8
+    /// to 16 steps per shift at 41 kHz) or `Ark548`, each point's shear
+    /// implicit, for layers stiff enough to bound an explicit step (at the
+    /// preset it gives the same rates, but its neutral multiplier does not
+    /// converge below ~1e-7: 8.5e-8 -> 1.8e-7).
+    pub scheme: crate::integrate::Method,
 }
 
 impl Default for StabilityOptions {
@@ -81,6 +94,7 @@ impl Default for StabilityOptions {
             settle_shifts: None,
             relative_perturbation: 1e-6,
             reported_modes: 8,
+            scheme: crate::integrate::Method::Dopri5,
         }
     }
 }
@@ -139,6 +153,10 @@ pub struct StabilityReport {
     /// `|P(z) - z|`, scaled, largest component: how far the linearization
     /// point is from the discrete motor's periodic motion.
     pub orbit_residual: f64,
+    /// Whether the linearization point is near the orbit
+    /// (`orbit_residual < ORBIT_RESIDUAL_LIMIT`); otherwise the verdict is
+    /// not to be trusted.
+    pub reliable: bool,
     /// The multiplier of the motion along the orbit (1 on the orbit).
     pub neutral_multiplier: f64,
     /// Alignment of its eigenvector with the orbit's tangent (1: parallel).
@@ -315,7 +333,7 @@ pub fn analyze(
     let mut map = FloquetMap {
         system,
         layout,
-        stepper: FixedStepper::new(layout.dim()),
+        stepper: FixedStepper::with_method(layout.dim(), options.scheme),
         n,
         full: vec![0.0; layout.dim()],
         shifts: options.shifts,
@@ -507,6 +525,7 @@ pub fn analyze(
     };
     Ok(StabilityReport {
         stable: largest < 0.0,
+        reliable: orbit_residual < ORBIT_RESIDUAL_LIMIT,
         layer_points: points,
         shifts,
         map_time_s: time,

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod plot;
 mod steady;
+mod study;
 
 use std::path::PathBuf;
 
@@ -119,6 +120,9 @@ enum Command {
     },
     /// Steady travelling state in the wave frame; speed-torque characteristic, resonance curve.
     Steady(steady::SteadyArgs),
+    /// A study: a base scenario over a grid of swept parameters, solved in
+    /// parallel (steady or transient), resumable, summary and plots; Slurm arrays.
+    Study(study::StudyArgs),
     /// What a recorded run shows: growing harmonics, beating, squeal,
     /// settling, speed, torque, powers, admittance (verdict block first).
     Analyze {
@@ -372,6 +376,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Steady(args) => steady::run(args),
+        Command::Study(args) => study::run(args),
         Command::Analyze {
             file,
             from,

@@ -1,0 +1,498 @@
+//! `usm study`: a grid of scenarios solved in parallel, resumable, with a
+//! summary, plots and a Slurm job array.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use plotters::prelude::*;
+use rayon::prelude::*;
+
+use super::CliError;
+use crate::study::{Engine, PointFile, PointResult, Protocol, Study, StudyPoint, Summary};
+
+#[derive(Args, Debug)]
+pub(super) struct StudyArgs {
+    /// Study file (TOML; docs/study.md).
+    file: PathBuf,
+    /// Points solved at once (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Output folder (default: outputs/<study file stem>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Solve only point K (0-based; a Slurm array task).
+    #[arg(long, conflicts_with_all = ["collect", "slurm"])]
+    point: Option<usize>,
+    /// Gather the finished points into the summary and plots; list the
+    /// missing ones (exit code 1 if any).
+    #[arg(long, conflicts_with = "slurm")]
+    collect: bool,
+    /// Write a Slurm job-array script DIR/study.sbatch (one task per point).
+    #[arg(long, value_name = "DIR")]
+    slurm: Option<PathBuf>,
+    /// Time limit per task (Slurm format, e.g. 00:30:00; default: estimated).
+    #[arg(long, requires = "slurm")]
+    slurm_time: Option<String>,
+    /// Memory per task (Slurm format, e.g. 2G; default: estimated).
+    #[arg(long, requires = "slurm")]
+    slurm_mem: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn runtime(e: impl std::fmt::Display) -> CliError {
+    CliError::Runtime(e.to_string())
+}
+
+fn inputs_text(p: &StudyPoint) -> String {
+    p.inputs
+        .iter()
+        .map(|(n, v)| format!("{n}={v}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn result_text(r: &PointResult) -> String {
+    if r.status != "ok" {
+        return format!("FAILED: {}", r.error.as_deref().unwrap_or(""));
+    }
+    let mut s = format!(
+        "speed {:.4} rpm, torque {:.5} N m, amplitude {:.4} um, efficiency {:.2} %",
+        r.speed_rpm.unwrap_or(f64::NAN),
+        r.torque_nm.unwrap_or(f64::NAN),
+        r.operating_amplitude_m.unwrap_or(f64::NAN) * 1e6,
+        100.0 * r.efficiency.unwrap_or(f64::NAN)
+    );
+    if let (Some(st), Some(g)) = (r.stable, r.largest_growth_rate_per_s) {
+        s += &format!(", {} ({g:.0} 1/s)", if st { "stable" } else { "UNSTABLE" });
+    }
+    s
+}
+
+pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
+    let study = Study::from_file(&args.file).map_err(super::input)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from("outputs").join(
+            args.file
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "study".into()),
+        )
+    });
+    if let Some(dir) = &args.slurm {
+        return slurm(&args, &study, &out, dir);
+    }
+    if args.collect {
+        return collect(&study, &out);
+    }
+    let n = study.points.len();
+    if let Some(k) = args.point {
+        let Some(p) = study.points.get(k) else {
+            return Err(CliError::Input(format!(
+                "--point = {k}: must be 0..={} (the study has {n} points)",
+                n - 1
+            )));
+        };
+        let (f, cached) = point(&study, p, &out)?;
+        println!(
+            "point {k}/{n} [{}] {} {}: {}",
+            p.key,
+            inputs_text(p),
+            if cached { "cached" } else { "ran" },
+            result_text(&f.result)
+        );
+        return if f.result.status == "ok" {
+            Ok(())
+        } else {
+            Err(CliError::Runtime(format!("point {k} failed")))
+        };
+    }
+    let jobs = match args.jobs {
+        Some(0) => return Err(CliError::Input("--jobs = 0: must be at least 1".into())),
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(runtime)?;
+    println!(
+        "study {}: {n} points, engine {}, base {}, {jobs} jobs -> {}",
+        study.name,
+        study.engine.name(),
+        study.base_label,
+        out.display()
+    );
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(n as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "study {bar:30} {pos}/{len} points, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let t0 = std::time::Instant::now();
+    let results: Vec<Result<PointFile, CliError>> = pool.install(|| {
+        study
+            .points
+            .par_iter()
+            .map(|p| {
+                let r = point(&study, p, &out);
+                bar.inc(1);
+                // suspend, not println: the line must show with the bar hidden too.
+                bar.suspend(|| match &r {
+                    Ok((f, cached)) => println!(
+                        "point {}/{n} [{}] {} {}: {} ({:.2} s)",
+                        p.index,
+                        p.key,
+                        inputs_text(p),
+                        if *cached { "cached" } else { "ran" },
+                        result_text(&f.result),
+                        f.wall_s
+                    ),
+                    Err(CliError::Input(e) | CliError::Runtime(e)) => {
+                        println!("point {}/{n} [{}] error: {e}", p.index, p.key)
+                    }
+                });
+                r.map(|(f, _)| f)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut files = Vec::new();
+    for r in results {
+        files.push(r?);
+    }
+    println!("{n} points in {:.2} s", t0.elapsed().as_secs_f64());
+    let rows: Vec<PointResult> = files.into_iter().map(|f| f.result).collect();
+    write_summary(&study, &out, rows.clone(), Vec::new())?;
+    let failed = rows.iter().filter(|r| r.status != "ok").count();
+    if failed > 0 {
+        return Err(CliError::Runtime(format!(
+            "{failed} of {n} points failed (their rows say why; summary in {})",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Runs a point unless its result is stored; `true` when it was.
+fn point(study: &Study, p: &StudyPoint, out: &Path) -> Result<(PointFile, bool), CliError> {
+    if let Some(f) = crate::study::stored(out, p) {
+        return Ok((f, true));
+    }
+    crate::study::run_point(study, p, out)
+        .map(|f| (f, false))
+        .map_err(CliError::Runtime)
+}
+
+fn collect(study: &Study, out: &Path) -> Result<(), CliError> {
+    let mut rows = Vec::new();
+    let mut missing = Vec::new();
+    for p in &study.points {
+        match crate::study::stored(out, p) {
+            Some(f) => rows.push(f.result),
+            None => missing.push(p.index),
+        }
+    }
+    write_summary(study, out, rows, missing.clone())?;
+    let n = study.points.len();
+    println!(
+        "collected {} of {n} points into {}",
+        n - missing.len(),
+        out.display()
+    );
+    if missing.is_empty() {
+        return Ok(());
+    }
+    for &k in &missing {
+        let p = &study.points[k];
+        println!("missing point {k} [{}] {}", p.key, inputs_text(p));
+    }
+    Err(CliError::Runtime(format!(
+        "{} of {n} points missing: {:?}",
+        missing.len(),
+        missing
+    )))
+}
+
+fn write_summary(
+    study: &Study,
+    out: &Path,
+    rows: Vec<PointResult>,
+    missing: Vec<usize>,
+) -> Result<(), CliError> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", out.display())))?;
+    let csv = out.join("summary.csv");
+    std::fs::write(&csv, crate::study::summary_csv(study, &rows))
+        .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", csv.display())))?;
+    let summary = Summary {
+        study: study.name.clone(),
+        engine: study.engine,
+        protocol: study.protocol,
+        base: study.base_label.clone(),
+        usm_version: env!("CARGO_PKG_VERSION").into(),
+        points: rows,
+        missing,
+    };
+    let json = out.join("summary.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&summary).expect("serialises"),
+    )
+    .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", json.display())))?;
+    let plots = plot(study, &summary.points, &out.join("plots"))?;
+    println!(
+        "wrote {}, {} and {} plots in {}",
+        csv.display(),
+        json.display(),
+        plots,
+        out.join("plots").display()
+    );
+    Ok(())
+}
+
+/// Slurm `--time` as D-HH:MM:SS from seconds.
+fn slurm_time(s: f64) -> String {
+    let s = s.ceil() as u64;
+    let (d, h, m, sec) = (s / 86400, (s / 3600) % 24, (s / 60) % 60, s % 60);
+    format!("{d}-{h:02}:{m:02}:{sec:02}")
+}
+
+fn shell_quote(p: &Path) -> String {
+    format!("'{}'", p.display().to_string().replace('\'', "'\\''"))
+}
+
+fn slurm(args: &StudyArgs, study: &Study, out: &Path, dir: &Path) -> Result<(), CliError> {
+    let n = study.points.len();
+    let time = match &args.slurm_time {
+        Some(t) => {
+            let ok = !t.is_empty()
+                && t.chars()
+                    .all(|c| c.is_ascii_digit() || c == ':' || c == '-');
+            if !ok {
+                return Err(CliError::Input(format!(
+                    "--slurm-time = {t}: must be a Slurm time (MM, HH:MM:SS or D-HH:MM:SS)"
+                )));
+            }
+            t.clone()
+        }
+        // Twice the estimate and ten minutes: start-up, the analysis, a slow node.
+        None => slurm_time(2.0 * study.estimated_point_s() + 600.0),
+    };
+    let mem = match &args.slurm_mem {
+        Some(m) => {
+            let digits = m.trim_end_matches(['K', 'M', 'G', 'T']);
+            if digits.is_empty() || !digits.chars().all(|c| c.is_ascii_digit()) {
+                return Err(CliError::Input(format!(
+                    "--slurm-mem = {m}: must be a Slurm size (e.g. 500M, 2G)"
+                )));
+            }
+            m.clone()
+        }
+        None => match study.engine {
+            // The transient streams its file; peak memory is below 100 MB (usm bench).
+            Engine::Transient => "1G".into(),
+            Engine::Steady => "500M".into(),
+        },
+    };
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", out.display())))?;
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let exe = std::env::current_exe().map_err(runtime)?;
+    let file = abs(&args.file);
+    let out_abs = abs(out);
+    let logs = abs(dir).join("logs");
+    std::fs::create_dir_all(&logs)
+        .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", logs.display())))?;
+    let script = format!(
+        "#!/bin/bash\n\
+         # usm study {study_name}: {n} points, engine {engine}; one array task per point.\n\
+         # Submit: sbatch {script_path}\n\
+         # Then:   {exe} study {file} --collect --out {out}\n\
+         #SBATCH --job-name=usm-{study_name}\n\
+         #SBATCH --array=0-{last}\n\
+         #SBATCH --time={time}\n\
+         #SBATCH --mem={mem}\n\
+         #SBATCH --cpus-per-task=1\n\
+         #SBATCH --output={logs}/%A_%a.out\n\
+         set -euo pipefail\n\
+         exec {exe} study {file} --point \"$SLURM_ARRAY_TASK_ID\" --out {out} --quiet\n",
+        study_name = study.name,
+        engine = study.engine.name(),
+        script_path = shell_quote(&abs(dir).join("study.sbatch")),
+        exe = shell_quote(&exe),
+        file = shell_quote(&file),
+        out = shell_quote(&out_abs),
+        last = n - 1,
+        logs = logs.display(),
+    );
+    let path = dir.join("study.sbatch");
+    std::fs::write(&path, script)
+        .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", path.display())))?;
+    println!(
+        "wrote {} ({n} array tasks, --time={time}, --mem={mem}); submit with sbatch, then usm study {} --collect --out {}",
+        path.display(),
+        args.file.display(),
+        out.display()
+    );
+    Ok(())
+}
+
+type Extract = fn(&PointResult) -> Option<f64>;
+
+/// Figures of the summary: the main results against the protocol's swept
+/// parameter, one line per combination of the other swept parameters.
+fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
+    let primary = match study.protocol {
+        Protocol::SpeedTorque => study
+            .sweeps
+            .iter()
+            .position(|s| s.parameter == "torque_nm" || s.parameter == "speed_rpm"),
+        Protocol::Resonance => study
+            .sweeps
+            .iter()
+            .position(|s| s.parameter == "frequency_hz"),
+        Protocol::Points => None,
+    }
+    .unwrap_or(0);
+    let pname = study.sweeps[primary].parameter.clone();
+    let ys: Vec<(&str, &str, Extract)> = match study.protocol {
+        Protocol::SpeedTorque => vec![
+            ("speed_rpm", "speed [rpm]", |r| r.speed_rpm),
+            ("torque_nm", "torque [N m]", |r| r.torque_nm),
+            ("efficiency", "efficiency [%]", |r| {
+                r.efficiency.map(|e| 100.0 * e)
+            }),
+        ],
+        Protocol::Resonance => vec![
+            ("operating_amplitude", "operating amplitude [um]", |r| {
+                r.operating_amplitude_m.map(|a| a * 1e6)
+            }),
+            ("speed_rpm", "speed [rpm]", |r| r.speed_rpm),
+            ("current_amplitude", "current amplitude [A]", |r| {
+                r.current_amplitude_a
+            }),
+        ],
+        Protocol::Points => vec![
+            ("speed_rpm", "speed [rpm]", |r| r.speed_rpm),
+            ("torque_nm", "torque [N m]", |r| r.torque_nm),
+        ],
+    };
+    // Group by the other inputs.
+    let mut groups: Vec<(String, Vec<&PointResult>)> = Vec::new();
+    for r in rows.iter().filter(|r| r.status == "ok") {
+        let label = r
+            .inputs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != primary)
+            .map(|(_, (n, v))| format!("{n}={v}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+        match groups.iter_mut().find(|(l, _)| *l == label) {
+            Some((_, g)) => g.push(r),
+            None => groups.push((label, vec![r])),
+        }
+    }
+    let mut written = 0;
+    for (stem, y_label, f) in ys {
+        // The same quantity swept and plotted says nothing.
+        if stem == pname {
+            continue;
+        }
+        let series: Vec<(String, Vec<(f64, f64)>)> = groups
+            .iter()
+            .map(|(l, g)| {
+                let mut pts: Vec<(f64, f64)> = g
+                    .iter()
+                    .filter_map(|r| Some((r.inputs[primary].1, f(r)?)))
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                (l.clone(), pts)
+            })
+            .filter(|(_, p)| !p.is_empty())
+            .collect();
+        if series.is_empty() {
+            continue;
+        }
+        let title = format!("{}: {stem} against {pname}", study.name);
+        for ext in ["svg", "png"] {
+            let path = dir.join(format!("{stem}-vs-{pname}.{ext}"));
+            let r = if ext == "svg" {
+                draw(
+                    SVGBackend::new(&path, (900, 480)).into_drawing_area(),
+                    &title,
+                    &pname,
+                    y_label,
+                    &series,
+                )
+            } else {
+                draw(
+                    BitMapBackend::new(&path, (900, 480)).into_drawing_area(),
+                    &title,
+                    &pname,
+                    y_label,
+                    &series,
+                )
+            };
+            r.map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", path.display())))?;
+            written += 1;
+        }
+    }
+    Ok(written)
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let all = series.iter().flat_map(|(_, p)| p.iter().copied());
+    let (xs, ys) = super::plot::padded_ranges(all, 0.05);
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xs, ys)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()?;
+    for (i, (label, pts)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        chart.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?;
+        let a = chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        if !label.is_empty() {
+            a.label(label.clone())
+                .legend(move |(x, y)| Circle::new((x + 8, y), 4, color.filled()));
+        }
+    }
+    if series.iter().any(|(l, _)| !l.is_empty()) {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}

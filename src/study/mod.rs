@@ -283,13 +283,11 @@ fn sweep_values(k: usize, s: &SweepSpec) -> Result<Vec<f64>, ScenarioError> {
             if n == 1 {
                 vec![a]
             } else {
+                // Rounded to 12 digits, so 0.05 is 0.05 in the tables, not 0.049999999999999996.
                 (0..n)
                     .map(|i| {
-                        if i + 1 == n {
-                            b
-                        } else {
-                            a + (b - a) * i as f64 / (n - 1) as f64
-                        }
+                        let v = a + (b - a) * i as f64 / (n - 1) as f64;
+                        format!("{v:.11e}").parse::<f64>().unwrap_or(v)
                     })
                     .collect()
             }
@@ -331,12 +329,18 @@ impl Study {
         file: &Path,
     ) -> Result<Self, ScenarioError> {
         let spec: StudyFile = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            let start = e.span().map_or(0, |s| s.start.min(text.len()));
+            let line = text[..start].matches('\n').count() + 1;
+            // The `key = value` line the error is on names the field.
+            let at = text
+                .lines()
+                .nth(line - 1)
+                .map(str::trim)
+                .filter(|l| l.contains('=') && l.len() < 120)
+                .map(|l| format!("{l}: "))
+                .unwrap_or_default();
             ScenarioError::new(format!(
-                "{origin}{}: {}",
-                line.map(|l| format!(" line {l}")).unwrap_or_default(),
+                "{origin}:{line}: {at}{}",
                 e.message().replace('\n', " ")
             ))
         })?;

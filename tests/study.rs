@@ -1,0 +1,426 @@
+//! `usm study`: the transient engine gives what `usm run` gives point by
+//! point, resume runs only the missing points, the steady speed-torque study
+//! is monotone and mirrors with the drive phase, Slurm scripts and
+//! `--collect`, and input errors name the field.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn usm(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_usm"))
+        .args(args)
+        .output()
+        .expect("usm runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).to_string(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("usm-study-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A study file in `dir` on the shipped usr60-operation scenario.
+fn study(dir: &Path, name: &str, body: &str) -> String {
+    let base = format!("{ROOT}/scenarios/usr60-operation.toml");
+    let text = format!("base = \"{base}\"\n{body}");
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+fn summary(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn num(v: &Value, field: &str) -> f64 {
+    v[field]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{field} in {v}"))
+}
+
+const TRANSIENT: &str = "engine = \"transient\"\n[set]\nduration_s = 1e-4\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0, 400.0]\n";
+
+#[test]
+fn transient_study_equals_runs_one_by_one() {
+    let dir = tmp("transient");
+    let file = study(&dir, "t.toml", TRANSIENT);
+    let out = dir.join("out");
+    let t0 = std::time::Instant::now();
+    let (code, stdout, err) = usm(&[
+        "study",
+        &file,
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let wall = t0.elapsed().as_secs_f64();
+    assert_eq!(code, 0, "{stdout}{err}");
+    eprintln!("2-point transient study, --jobs 2: {wall:.2} s");
+    let s = summary(&out);
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    for (p, volts) in points.iter().zip([300.0, 400.0]) {
+        assert_eq!(p["inputs"][0][0], "voltage_v");
+        assert_eq!(p["inputs"][0][1].as_f64(), Some(volts));
+        let key = p["key"].as_str().unwrap();
+        // The point's resolved scenario, run and analysed by hand.
+        let sc = out.join("points").join(format!("{key}.toml"));
+        let text = std::fs::read_to_string(&sc).unwrap();
+        assert!(text.contains(&format!("voltage_a_v = {volts}")), "{text}");
+        let mcap = dir.join(format!("{key}-by-hand.mcap"));
+        let (code, o, e) = usm(&[
+            "run",
+            sc.to_str().unwrap(),
+            "-o",
+            mcap.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert_eq!(code, 0, "{o}{e}");
+        let from = num(p, "window_from_s");
+        assert!((from - 6.0e-5).abs() < 1e-5, "window from {from}");
+        let (code, o, e) = usm(&[
+            "analyze",
+            mcap.to_str().unwrap(),
+            "--from",
+            &format!("{from}"),
+            "--json",
+        ]);
+        assert_eq!(code, 0, "{o}{e}");
+        let a: Value = serde_json::from_str(&o).unwrap();
+        // Bit-identical: the summary's numbers are the analysis of the same run.
+        for (mine, theirs) in [
+            ("speed_rpm", "mean_speed_rpm"),
+            ("speed_std_rpm", "speed_std_rpm"),
+            ("torque_nm", "mean_torque_nm"),
+            ("torque_std_nm", "torque_std_nm"),
+            ("input_power_w", "input_power_w"),
+            ("output_power_w", "output_power_w"),
+            ("efficiency", "efficiency"),
+        ] {
+            assert_eq!(
+                num(p, mine).to_bits(),
+                num(&a, theirs).to_bits(),
+                "{mine}: {} vs {}",
+                num(p, mine),
+                num(&a, theirs)
+            );
+        }
+        let current = a["electrodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| num(e, "current_amplitude_a"))
+            .sum::<f64>()
+            / 2.0;
+        assert_eq!(num(p, "current_amplitude_a").to_bits(), current.to_bits());
+        assert!(num(p, "input_power_w") > 0.0);
+    }
+    // More voltage, a larger wave.
+    assert!(num(&points[1], "operating_amplitude_m") > num(&points[0], "operating_amplitude_m"));
+    // One job: the same numbers.
+    let out1 = dir.join("out1");
+    let t0 = std::time::Instant::now();
+    let (code, stdout, err) = usm(&[
+        "study",
+        &file,
+        "--jobs",
+        "1",
+        "--out",
+        out1.to_str().unwrap(),
+    ]);
+    eprintln!(
+        "2-point transient study, --jobs 1: {:.2} s",
+        t0.elapsed().as_secs_f64()
+    );
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert_eq!(summary(&out1)["points"], s["points"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn resume_runs_only_the_missing_point() {
+    let dir = tmp("resume");
+    let file = study(&dir, "t.toml", TRANSIENT);
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let (code, first, err) = usm(&["study", &file, "--out", o]);
+    assert_eq!(code, 0, "{first}{err}");
+    assert_eq!(first.matches(" ran: ").count(), 2, "{first}");
+    let summary1 = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let csv1 = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let s = summary(&out);
+    let keys: Vec<String> = s["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["key"].as_str().unwrap().to_string())
+        .collect();
+    assert_ne!(keys[0], keys[1]);
+    let kept = out.join("points").join(format!("{}.json", keys[0]));
+    let mtime = std::fs::metadata(&kept).unwrap().modified().unwrap();
+    std::fs::remove_file(out.join("points").join(format!("{}.json", keys[1]))).unwrap();
+    let (code, second, err) = usm(&["study", &file, "--out", o]);
+    assert_eq!(code, 0, "{second}{err}");
+    assert_eq!(second.matches(" ran: ").count(), 1, "{second}");
+    assert_eq!(second.matches(" cached: ").count(), 1, "{second}");
+    assert!(
+        second.contains(&format!("[{}] voltage_v=400 ran", keys[1])),
+        "{second}"
+    );
+    assert_eq!(std::fs::metadata(&kept).unwrap().modified().unwrap(), mtime);
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.json")).unwrap(),
+        summary1
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+        csv1
+    );
+    // A changed input is a new point: the key follows the resolved scenario.
+    let file2 = study(
+        &dir,
+        "t2.toml",
+        &TRANSIENT.replace("[300.0, 400.0]", "[300.0, 350.0]"),
+    );
+    let (code, third, err) = usm(&["study", &file2, "--out", o]);
+    assert_eq!(code, 0, "{third}{err}");
+    assert!(third.contains("voltage_v=300 cached"), "{third}");
+    assert!(third.contains("voltage_v=350 ran"), "{third}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn steady_speed_torque_is_monotone_and_mirrors_with_the_phase() {
+    let dir = tmp("steady");
+    let forward = study(
+        &dir,
+        "f.toml",
+        "engine = \"steady\"\nprotocol = \"speed_torque\"\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"torque_nm\"\nvalues = [0.05, 0.3, 0.55]\n",
+    );
+    // The backward wave (phase 180) with the mirrored load.
+    let backward = study(
+        &dir,
+        "b.toml",
+        "engine = \"steady\"\nprotocol = \"speed_torque\"\n[set]\nfrequency_hz = 41000.0\nphase_deg = 180.0\n[[sweep]]\nparameter = \"torque_nm\"\nvalues = [-0.05, -0.55]\n",
+    );
+    let (of, ob) = (dir.join("f"), dir.join("b"));
+    let (code, o, e) = usm(&["study", &forward, "--out", of.to_str().unwrap()]);
+    assert_eq!(code, 0, "{o}{e}");
+    let (code, o, e) = usm(&["study", &backward, "--out", ob.to_str().unwrap()]);
+    assert_eq!(code, 0, "{o}{e}");
+    let f = summary(&of);
+    let b = summary(&ob);
+    let fp = f["points"].as_array().unwrap();
+    let bp = b["points"].as_array().unwrap();
+    let speeds: Vec<f64> = fp.iter().map(|p| num(p, "speed_rpm")).collect();
+    eprintln!("speeds at 0.05, 0.3, 0.55 N m: {speeds:?}");
+    // Operation quadrant: forward speed, falling as the load torque rises.
+    assert!(
+        speeds[0] > speeds[1] && speeds[1] > speeds[2] && speeds[2] > 0.0,
+        "{speeds:?}"
+    );
+    // The usr60-operation characteristic (usm steady): 312.09 rpm at 0.05 N m.
+    assert!((speeds[0] - 312.0863).abs() < 1e-3, "{speeds:?}");
+    for (p, v) in fp.iter().zip([0.05, 0.3, 0.55]) {
+        assert!((num(p, "torque_nm") - v).abs() < 1e-9);
+        assert!(num(p, "efficiency") > 0.0 && num(p, "efficiency") < 1.0);
+        assert!(num(p, "output_power_w") > 0.0);
+    }
+    for (bk, fk) in [(0, 0), (1, 2)] {
+        let (vb, vf) = (num(&bp[bk], "speed_rpm"), num(&fp[fk], "speed_rpm"));
+        assert!(vb < 0.0, "{vb}");
+        assert!((vb + vf).abs() < 1e-9 * vf.abs(), "{vb} vs {vf}");
+        let (ab, af) = (
+            num(&bp[bk], "operating_amplitude_m"),
+            num(&fp[fk], "operating_amplitude_m"),
+        );
+        assert!((ab - af).abs() < 1e-9 * af, "{ab} vs {af}");
+    }
+    for ext in ["svg", "png"] {
+        assert!(of
+            .join(format!("plots/speed_rpm-vs-torque_nm.{ext}"))
+            .is_file());
+    }
+    let csv = std::fs::read_to_string(of.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(
+        csv.starts_with("index,key,torque_nm,status,speed_rpm,"),
+        "{csv}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn slurm_script_and_collect() {
+    let dir = tmp("slurm");
+    let file = study(
+        &dir,
+        "s.toml",
+        "engine = \"transient\"\n[set]\nduration_s = 1e-4\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0, 400.0]\n[[sweep]]\nparameter = \"preload_n\"\nfrom = 200.0\nto = 250.0\npoints = 2\n",
+    );
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let sl = dir.join("slurm");
+    let (code, stdout, err) = usm(&["study", &file, "--out", o, "--slurm", sl.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let script = std::fs::read_to_string(sl.join("study.sbatch")).unwrap();
+    assert!(script.starts_with("#!/bin/bash\n"), "{script}");
+    assert!(script.contains("\n#SBATCH --array=0-3\n"), "{script}");
+    // 1e-4 s at 0.15 ms per wall second: 0.67 s, doubled, plus 10 minutes.
+    assert!(script.contains("\n#SBATCH --time=0-00:10:02\n"), "{script}");
+    assert!(script.contains("\n#SBATCH --mem=1G\n"), "{script}");
+    let exe = std::fs::canonicalize(env!("CARGO_BIN_EXE_usm")).unwrap();
+    let out_abs = std::fs::canonicalize(&out).unwrap();
+    let file_abs = std::fs::canonicalize(&file).unwrap();
+    let command = format!(
+        "exec '{}' study '{}' --point \"$SLURM_ARRAY_TASK_ID\" --out '{}' --quiet\n",
+        exe.display(),
+        file_abs.display(),
+        out_abs.display()
+    );
+    assert!(script.contains(&command), "{script}\nwanted {command}");
+    let (code, stdout, err) = usm(&[
+        "study",
+        &file,
+        "--out",
+        o,
+        "--slurm",
+        sl.to_str().unwrap(),
+        "--slurm-time",
+        "02:00:00",
+        "--slurm-mem",
+        "3G",
+    ]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let script = std::fs::read_to_string(sl.join("study.sbatch")).unwrap();
+    assert!(
+        script.contains("\n#SBATCH --time=02:00:00\n#SBATCH --mem=3G\n"),
+        "{script}"
+    );
+    // The array tasks, by hand: all but point 2 (voltage 400, preload 200).
+    for k in ["0", "1", "3"] {
+        let (code, stdout, err) = usm(&["study", &file, "--point", k, "--out", o]);
+        assert_eq!(code, 0, "{stdout}{err}");
+        assert!(stdout.starts_with(&format!("point {k}/4 ")), "{stdout}");
+        assert!(stdout.contains(" ran: "), "{stdout}");
+    }
+    let (code, stdout, err) = usm(&["study", &file, "--collect", "--out", o]);
+    assert_eq!(code, 1, "{stdout}{err}");
+    assert!(stdout.contains("collected 3 of 4 points"), "{stdout}");
+    assert!(stdout.contains("voltage_v=400 preload_n=200"), "{stdout}");
+    assert_eq!(stdout.matches("missing point").count(), 1, "{stdout}");
+    assert!(stdout.contains("missing point 2 ["), "{stdout}");
+    assert!(err.contains("1 of 4 points missing: [2]"), "{err}");
+    let s = summary(&out);
+    assert_eq!(s["points"].as_array().unwrap().len(), 3);
+    assert_eq!(s["missing"], serde_json::json!([2]));
+    let (code, stdout, err) = usm(&["study", &file, "--point", "2", "--out", o]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let (code, stdout, err) = usm(&["study", &file, "--collect", "--out", o]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(stdout.contains("collected 4 of 4 points"), "{stdout}");
+    let (code, _, err) = usm(&["study", &file, "--point", "4", "--out", o]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--point = 4: must be 0..=3"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_study_inputs_name_the_field() {
+    let dir = tmp("errors");
+    let sweep = "[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n";
+    let cases: Vec<(String, &str)> = vec![
+        (
+            format!("engine = \"quantum\"\n{sweep}"),
+            "engine = \"quantum\": unknown variant `quantum`, expected `steady` or `transient`",
+        ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"colour\"\nvalues = [1.0]\n".into(),
+            "sweep[0].parameter = \"colour\": must be one of frequency_hz",
+        ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"torque_nm\"\nvalues = []\n".into(),
+            "sweep[0].values = []: must be a non-empty list",
+        ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"torque_nm\"\nfrom = 0.0\nto = 1.0\npoints = 0\n".into(),
+            "sweep[0].points = 0: must be an integer >= 1",
+        ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"torque_nm\"\nfrom = 0.0\n".into(),
+            "sweep[0] (torque_nm): must give either values = [...] or all of from, to, points",
+        ),
+        (
+            format!("engine = \"steady\"\nprotocol = \"resonance\"\n{sweep}"),
+            "protocol = \"resonance\": must be used with a sweep of frequency_hz",
+        ),
+        (
+            format!("engine = \"transient\"\nstability = true\n{sweep}"),
+            "stability = true: must be false with engine = \"transient\"",
+        ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"frequency_hz\"\nvalues = [41000.0, -5.0]\n".into(),
+            "point 1 (frequency_hz = -5)",
+        ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"phase_deg\"\nvalues = [90.0]\n".into(),
+            "phase_deg",
+        ),
+        (
+            format!("engine = \"steady\"\nspeed = 3\n{sweep}"),
+            "unknown field `speed`",
+        ),
+        (
+            format!("engine = \"steady\"\n[set]\nmass = 3.0\n{sweep}"),
+            "set.mass = 3: \"mass\": must be one of",
+        ),
+    ];
+    for (k, (body, needle)) in cases.iter().enumerate() {
+        let file = study(&dir, &format!("bad{k}.toml"), body);
+        let (code, stdout, err) = usm(&["study", &file, "--out", dir.join("o").to_str().unwrap()]);
+        assert_eq!(code, 2, "{body}: {stdout}{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{body}: {err}");
+        assert!(err.contains(needle), "{body}: {err}\nwanted {needle}");
+        assert!(err.contains(&format!("bad{k}.toml")), "{err}");
+    }
+    // A base that is neither a file nor built in.
+    std::fs::write(
+        dir.join("nobase.toml"),
+        format!("base = \"nowhere.toml\"\nengine = \"steady\"\n{sweep}"),
+    )
+    .unwrap();
+    let (code, _, err) = usm(&["study", dir.join("nobase.toml").to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("base = \"nowhere.toml\": must be a scenario file"),
+        "{err}"
+    );
+    assert!(err.contains("usr60-operation"), "{err}");
+    // A built-in base by name.
+    std::fs::write(
+        dir.join("builtin.toml"),
+        "base = \"usr60-operation\"\nengine = \"transient\"\n[set]\nduration_s = 1e-4\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n",
+    )
+    .unwrap();
+    let (code, stdout, err) = usm(&[
+        "study",
+        dir.join("builtin.toml").to_str().unwrap(),
+        "--out",
+        dir.join("b").to_str().unwrap(),
+        "--slurm",
+        dir.join("sl").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

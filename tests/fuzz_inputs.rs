@@ -14,6 +14,13 @@ fn shipped() -> Vec<String> {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        // study-*.toml are study files (usm study), not scenarios.
+        .filter(|p| {
+            !p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("study-")
+        })
         .map(|p| std::fs::read_to_string(p).unwrap())
         .collect();
     v.sort();

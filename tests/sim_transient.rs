@@ -656,6 +656,13 @@ fn every_shipped_scenario_runs_and_reads_back() {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        // study-*.toml are study files (usm study), not scenarios.
+        .filter(|p| {
+            !p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("study-")
+        })
         .collect();
     names.sort();
     assert!(names.len() >= 7, "{names:?}");

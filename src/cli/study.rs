@@ -348,6 +348,21 @@ fn slurm(args: &StudyArgs, study: &Study, out: &Path, dir: &Path) -> Result<(), 
 
 type Extract = fn(&PointResult) -> Option<f64>;
 
+/// Axis label of a swept parameter, with its unit.
+fn parameter_label(p: &str) -> String {
+    let unit = match p {
+        "frequency_hz" => "Hz",
+        "voltage_v" | "voltage_a_v" | "voltage_b_v" => "V",
+        "phase_deg" => "deg",
+        "preload_n" => "N",
+        "speed_rpm" => "rpm",
+        "torque_nm" => "N m",
+        "duration_s" => "s",
+        _ => "1",
+    };
+    format!("{p} [{unit}]")
+}
+
 /// Figures of the summary: the main results against the protocol's swept
 /// parameter, one line per combination of the other swept parameters.
 fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
@@ -433,7 +448,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
                 draw(
                     SVGBackend::new(&path, (900, 480)).into_drawing_area(),
                     &title,
-                    &pname,
+                    &parameter_label(&pname),
                     y_label,
                     &series,
                 )
@@ -441,7 +456,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
                 draw(
                     BitMapBackend::new(&path, (900, 480)).into_drawing_area(),
                     &title,
-                    &pname,
+                    &parameter_label(&pname),
                     y_label,
                     &series,
                 )

@@ -424,3 +424,29 @@ fn bad_study_inputs_name_the_field() {
     assert_eq!(code, 0, "{stdout}{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn steady_speed_point_matches_the_torque_point() {
+    let dir = tmp("speed");
+    // The speed the torque study finds at 0.3 N m (steady_speed_torque_...).
+    let file = study(
+        &dir,
+        "v.toml",
+        "engine = \"steady\"\nprotocol = \"speed_torque\"\nstability = true\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [188.48503441746027]\n",
+    );
+    let out = dir.join("out");
+    let (code, o, e) = usm(&["study", &file, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{o}{e}");
+    let s = summary(&out);
+    let p = &s["points"][0];
+    assert_eq!(num(p, "speed_rpm"), 188.48503441746027);
+    let t = num(p, "torque_nm");
+    eprintln!(
+        "torque at 188.485 rpm: {t} N m, growth {}",
+        num(p, "largest_growth_rate_per_s")
+    );
+    assert!((t - 0.3).abs() < 1e-6, "{t}");
+    assert!(p["stable"].is_boolean(), "{p}");
+    assert!(num(p, "largest_growth_rate_per_s").is_finite());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::Model;
 use crate::scenario::{LoadMode, Quantity, Scenario, ScenarioError};
-use crate::steady::{OperatingPoint, SteadyOptions, SteadySolver};
+use crate::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadySolver};
 
 /// Built-in scenarios a study may name as `base`.
 pub const BUILT_IN: &[(&str, &str)] = &[
@@ -646,10 +646,16 @@ fn steady(p: &StudyPoint, stability: bool) -> Result<PointResult, String> {
     let op = OperatingPoint::from_scenario(&p.scenario);
     let mut solver =
         SteadySolver::new(&model, SteadyOptions::default()).map_err(|e| e.to_string())?;
-    // Cold start, as `usm steady` finds a single point.
-    let st = solver
-        .solve_swept_down(&op, 5e3)
-        .map_err(|e| e.to_string())?;
+    let st = match op.load {
+        // Cold start, as `usm steady` finds a single point.
+        SteadyLoad::Torque { .. } => solver.solve_swept_down(&op, 5e3),
+        // A prescribed speed swept down in frequency can land on the rig-driven
+        // low-amplitude branch (measured: -1.42 N m at 200 rpm on
+        // usr60-operation); as `usm steady --sweep-speed` does, start at no
+        // load and continue in speed to the target.
+        SteadyLoad::Speed { speed_rpm } => speed_point(&mut solver, &op, speed_rpm),
+    }
+    .map_err(|e| e.to_string())?;
     let r = &st.report;
     let mut result = PointResult {
         speed_rpm: Some(r.speed_rpm),
@@ -668,6 +674,45 @@ fn steady(p: &StudyPoint, stability: bool) -> Result<PointResult, String> {
         result.largest_growth_rate_per_s = Some(s.largest_growth_rate_per_s);
     }
     Ok(result)
+}
+
+fn speed_point(
+    solver: &mut SteadySolver,
+    op: &OperatingPoint,
+    target_rpm: f64,
+) -> Result<crate::steady::SteadyState, crate::steady::SteadyError> {
+    use crate::steady::continuation::{ContinuationOptions, Parameter};
+    let free = OperatingPoint {
+        load: SteadyLoad::Torque { torque_nm: 0.0 },
+        ..*op
+    };
+    let st = solver.solve_swept_down(&free, 5e3)?;
+    let start = st.report.speed_rpm;
+    let mut start_op = *op;
+    start_op.load = SteadyLoad::Speed { speed_rpm: start };
+    if start == target_rpm {
+        return solver.solve(&start_op, Some(&st.unknowns));
+    }
+    let points = 20;
+    let o = ContinuationOptions {
+        parameter: Parameter::SpeedRpm,
+        start,
+        end: target_rpm,
+        points,
+        max_steps: 100 * points,
+        corrector_iterations: 15,
+        max_turning_points: 0,
+    };
+    let branch = solver.continuation(&start_op, &o, Some(&st.unknowns))?;
+    let last = branch.points.last().expect("a branch has points");
+    if last.parameter != target_rpm {
+        return Err(crate::steady::SteadyError::Input {
+            field: "speed_rpm",
+            value: target_rpm,
+            allowed: "reachable from the no-load state by continuation in speed (the branch folds back before it)",
+        });
+    }
+    solver.solve(op, Some(&last.unknowns))
 }
 
 /// Solves one point and stores `points/<key>.json` (a failure is stored

@@ -406,6 +406,14 @@ fn stability_text(s: &StabilityReport) -> String {
         s.neutral_alignment,
         s.wall_s
     );
+    for m in &s.layer_only_modes {
+        out += &format!(
+            "  layer-only mode growing at {:.1} 1/s ({:.1} Hz in the wave frame; {:.1e} of it in the structure): not counted (see docs/steady.md)\n",
+            m.growth_rate_per_s,
+            m.wave_frame_frequency_hz,
+            m.stator_share + m.rotor_share + m.rigid_share
+        );
+    }
     for m in &s.modes {
         out += &format!(
             "  mode  growth {:>12.1} 1/s  {:>9.1} Hz in the wave frame; stator {} {:.1} Hz {} ({:.0} %), rotor {} {:.1} Hz {} ({:.0} %)  [stator {:.2} rotor {:.2} layer {:.2} rigid {:.2}]\n",

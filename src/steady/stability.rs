@@ -60,6 +60,16 @@ use crate::sim::{Load, MotorSystem};
 /// at 1e4 1/s that the transient, seeded the same way, does not show.
 pub const ORBIT_RESIDUAL_LIMIT: f64 = 1e-2;
 
+/// Growing modes whose stator, rotor and rigid-rotor parts together are
+/// below this share are reported apart and left out of the verdict.
+/// Measured: at 43.8 kHz, 400 V, 0.1 N m (57 % contact) one such mode grows
+/// at 8060 1/s (100 % layer, 0.1 % structure), while the transient started
+/// on that state with every harmonic seeded at 1 pm shows no growing
+/// harmonic over 4 ms (it would have grown by e^32). Not yet explained: a
+/// point's shear perturbation cannot grow without stress, and stress moves
+/// the structure (docs/steady.md).
+pub const LAYER_ONLY_SHARE: f64 = 1e-2;
+
 /// How the map and its derivative are computed.
 #[derive(Debug, Clone, Copy)]
 pub struct StabilityOptions {
@@ -161,6 +171,9 @@ pub struct StabilityReport {
     pub neutral_multiplier: f64,
     /// Alignment of its eigenvector with the orbit's tangent (1: parallel).
     pub neutral_alignment: f64,
+    /// Growing modes living in the layer points alone (structure share
+    /// below [`LAYER_ONLY_SHARE`]), not counted in `stable`.
+    pub layer_only_modes: Vec<FloquetMode>,
     /// The largest growth rate of the other modes (1/s).
     pub largest_growth_rate_per_s: f64,
     pub modes: Vec<FloquetMode>,
@@ -211,7 +224,9 @@ impl FloquetMap<'_> {
 
     /// Turns the harmonics back by the wave's travel over `time`, renumbers
     /// the points by `shifts` and removes the rotor's nominal travel.
-    fn to_base_frame(&self, z: &mut [f64], shifts: usize, time: f64) {
+    /// Turns every harmonic pair of both bodies by `sign` times the wave's
+    /// phase over `time`: `(a + i b) e^{sign i phi}`.
+    fn turn_harmonics(&self, z: &mut [f64], time: f64, sign: f64) {
         let l = &self.layout;
         for (range, dim) in [
             (l.qs(), l.ns),
@@ -221,18 +236,59 @@ impl FloquetMap<'_> {
         ] {
             let o = range.start;
             for j in 1..=(dim - 1) / 2 {
-                let phi = self.direction * j as f64 * self.omega * time / self.n_op as f64;
+                let phi = sign * self.direction * j as f64 * self.omega * time / self.n_op as f64;
                 let (sn, cs) = phi.sin_cos();
                 let (ic, is) = (
                     o + FourierBasis::cos_index(j),
                     o + FourierBasis::sin_index(j),
                 );
                 let (a, b) = (z[ic], z[is]);
-                // (a + i b) e^{-i phi}
-                z[ic] = a * cs + b * sn;
-                z[is] = b * cs - a * sn;
+                z[ic] = a * cs - b * sn;
+                z[is] = a * sn + b * cs;
             }
         }
+    }
+
+    /// Integrates the points' shear over `shifts` shifts along the steady
+    /// motion itself: after every step the structure and the rigid rotor
+    /// are put back on the stationary pattern's lab trajectory, so the
+    /// points' start from zero shear does not kick the structure (whose
+    /// response would decay only over milliseconds).
+    fn settle_points(
+        &mut self,
+        z: &mut [f64],
+        shifts: usize,
+        shift_time: f64,
+        steps_per_shift: usize,
+    ) {
+        let n = self.n;
+        let l = self.layout;
+        let base: Vec<f64> = z.to_vec();
+        self.full[..n].copy_from_slice(z);
+        self.full[n..].fill(0.0);
+        let steps = shifts * steps_per_shift;
+        let time = shifts as f64 * shift_time;
+        let h = time / steps.max(1) as f64;
+        let mut on_pattern = base.clone();
+        for i in 0..steps {
+            let (t0, t1) = (i as f64 * h, (i + 1) as f64 * h);
+            self.stepper
+                .advance(&mut self.system, t0, t1, 1, &mut self.full);
+            on_pattern.copy_from_slice(&base);
+            self.turn_harmonics(&mut on_pattern, t1, 1.0);
+            for r in [l.qs(), l.qr(), l.vs(), l.vr()] {
+                self.full[r.clone()].copy_from_slice(&on_pattern[r]);
+            }
+            self.full[l.c()] = base[l.c()] + self.rotor_speed_m_s * t1;
+            self.full[l.cd()] = base[l.cd()];
+        }
+        z.copy_from_slice(&self.full[..n]);
+        self.to_base_frame(z, shifts, time);
+    }
+
+    fn to_base_frame(&self, z: &mut [f64], shifts: usize, time: f64) {
+        let l = &self.layout;
+        self.turn_harmonics(z, time, -1.0);
         z[l.c()] -= self.rotor_speed_m_s * time;
         let p = l.points;
         if p > 0 && shifts > 0 {
@@ -356,12 +412,7 @@ pub fn analyze(
     let settle = options
         .settle_shifts
         .unwrap_or(3 * points / (2 * model.geometry.n_waves));
-    map.apply(
-        &mut z,
-        settle,
-        settle as f64 * shift_time,
-        settle * options.steps_per_shift,
-    );
+    map.settle_points(&mut z, settle, shift_time, options.steps_per_shift);
     let amplitude = state.report.operating_amplitude_m;
     let scale = scales(&layout, &z, amplitude, omega, spacing_m, drift);
 
@@ -374,6 +425,25 @@ pub fn analyze(
         .zip(&scale)
         .map(|((a, b), s)| ((a - b) / s).abs())
         .fold(0.0, f64::max);
+    if std::env::var_os("USM_STABILITY_DEBUG").is_some() {
+        let mut r: Vec<(f64, usize)> = pz
+            .iter()
+            .zip(&z)
+            .zip(&scale)
+            .enumerate()
+            .map(|(i, ((a, b), s))| (((a - b) / s).abs(), i))
+            .collect();
+        r.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for (v, i) in r.iter().take(8) {
+            eprintln!(
+                "residual {v:.3e} at component {i} (shear from {}, c {}, z {:.4e}, Pz {:.4e})",
+                layout.shear().start,
+                layout.c(),
+                z[*i],
+                pz[*i]
+            );
+        }
+    }
 
     // The scaled derivative by central differences.
     let mut jac = DMatrix::<f64>::zeros(n, n);
@@ -497,15 +567,36 @@ pub fn analyze(
     }
 
     let mut modes = Vec::new();
+    let mut layer_only: Vec<FloquetMode> = Vec::new();
     let mut largest = f64::NEG_INFINITY;
     for (idx, mu) in candidates.iter().enumerate() {
         if Some(idx) == neutral.map(|(i, _)| i) {
             continue;
         }
         let growth = mu.norm().ln() / time;
+        let x = eigenvector(*mu);
+        let mode = describe_mode(
+            &layout,
+            *mu,
+            growth,
+            time,
+            &x,
+            &scale,
+            omega,
+            state.wave_direction,
+            model.geometry.n_waves,
+        );
+        // A growing mode that hardly moves the structure (below 1 % of its
+        // displacement-equivalent amplitude) is kept apart: see
+        // LAYER_ONLY_SHARE.
+        if growth > 0.0
+            && mode.stator_share + mode.rotor_share + mode.rigid_share < LAYER_ONLY_SHARE
+        {
+            layer_only.push(mode);
+            continue;
+        }
         largest = largest.max(growth);
         if modes.len() < options.reported_modes {
-            let x = eigenvector(*mu);
             modes.push(describe_mode(
                 &layout,
                 *mu,
@@ -535,6 +626,7 @@ pub fn analyze(
         neutral_alignment,
         largest_growth_rate_per_s: largest,
         modes,
+        layer_only_modes: layer_only,
         multipliers: eigenvalues.iter().map(|m| (m.re, m.im)).collect(),
         free_points: free_multipliers.len(),
         free_point_multiplier: if free_multipliers.is_empty() {

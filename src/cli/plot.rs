@@ -200,6 +200,61 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(written)
 }
 
+/// The frame every figure of the CLI shares: white background, title,
+/// labelled axes over the points' padded ranges, the mesh drawn.
+pub(crate) type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+pub(crate) fn chart_frame<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    points: impl Iterator<Item = (f64, f64)>,
+    x_pad: f64,
+) -> Result<Chart<'a, DB>, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (xs, ys) = padded_ranges(points, x_pad);
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xs, ys)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()?;
+    Ok(chart)
+}
+
+/// The legend box and the final present of a figure.
+pub(crate) fn finish_chart<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    legend: bool,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    if legend {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
 /// Axis ranges of the points: x padded by `x_pad` of its span, y by 5 %
 /// (a flat series by 5 % of its level); unit ranges without points.
 pub(crate) fn padded_ranges(
@@ -240,19 +295,14 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let (xs, ys) = padded_ranges(fig.series.iter().flat_map(|(_, s)| s.iter().copied()), 0.0);
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(fig.title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(70)
-        .build_cartesian_2d(xs, ys)?;
-    chart
-        .configure_mesh()
-        .x_desc(fig.x_label)
-        .y_desc(fig.y_label)
-        .draw()?;
+    let mut chart = chart_frame(
+        &root,
+        fig.title,
+        fig.x_label,
+        fig.y_label,
+        fig.series.iter().flat_map(|(_, s)| s.iter().copied()),
+        0.0,
+    )?;
     let colours = [BLUE, RED, GREEN, MAGENTA, BLACK];
     for (i, (name, s)) in fig.series.iter().enumerate() {
         let c = colours[i % colours.len()];
@@ -261,11 +311,5 @@ where
             .label(name.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
-    root.present()?;
-    Ok(())
+    finish_chart(&mut chart, &root, true)
 }

@@ -726,19 +726,8 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let (xs, ys) = super::plot::padded_ranges(data.iter().copied(), 0.03);
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(70)
-        .build_cartesian_2d(xs, ys)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .draw()?;
+    let mut chart =
+        super::plot::chart_frame(&root, title, x_label, y_label, data.iter().copied(), 0.03)?;
     if stable.len() != data.len() {
         chart
             .draw_series(LineSeries::new(data.iter().copied(), BLUE.stroke_width(2)))?
@@ -808,13 +797,7 @@ where
         )?
         .label("turning point")
         .legend(|(x, y)| Circle::new((x + 8, y), 4, RED.filled()));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
-    root.present()?;
-    Ok(())
+    super::plot::finish_chart(&mut chart, &root, true)
 }
 
 /// `--bench`: one warm steady solve (from the neighbouring point of a

@@ -479,19 +479,7 @@ where
     DB::ErrorType: 'static,
 {
     let all = series.iter().flat_map(|(_, p)| p.iter().copied());
-    let (xs, ys) = super::plot::padded_ranges(all, 0.05);
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(70)
-        .build_cartesian_2d(xs, ys)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .draw()?;
+    let mut chart = super::plot::chart_frame(&root, title, x_label, y_label, all, 0.05)?;
     for (i, (label, pts)) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         chart.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?;
@@ -501,13 +489,6 @@ where
                 .legend(move |(x, y)| Circle::new((x + 8, y), 4, color.filled()));
         }
     }
-    if series.iter().any(|(l, _)| !l.is_empty()) {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-    }
-    root.present()?;
-    Ok(())
+    let legend = series.iter().any(|(l, _)| !l.is_empty());
+    super::plot::finish_chart(&mut chart, &root, legend)
 }

@@ -597,17 +597,7 @@ pub fn analyze(
         }
         largest = largest.max(growth);
         if modes.len() < options.reported_modes {
-            modes.push(describe_mode(
-                &layout,
-                *mu,
-                growth,
-                time,
-                &x,
-                &scale,
-                omega,
-                state.wave_direction,
-                model.geometry.n_waves,
-            ));
+            modes.push(mode);
         }
     }
     let (neutral_multiplier, neutral_alignment) = match neutral {

@@ -56,10 +56,6 @@ impl FixedStepper {
         }
     }
 
-    pub fn method(&self) -> Method {
-        self.method
-    }
-
     /// Advances `y` from `t0` to `t1` in `steps` equal steps.
     pub fn advance<S: OdeSystem + ?Sized>(
         &mut self,
@@ -86,27 +82,28 @@ impl FixedStepper {
                     y,
                     &mut self.k,
                     &mut self.y_stage,
+                    &mut self.y_new,
                     &mut self.rhs_evaluations,
                 );
-                continue;
+            } else {
+                system.rhs(t, y, &mut self.k[..n]);
+                self.rhs_evaluations += 1;
+                // The error estimate is not used: unit tolerances.
+                let _ = rk::attempt(
+                    self.method,
+                    system,
+                    t,
+                    h,
+                    y,
+                    &mut self.k,
+                    &mut self.y_new,
+                    &mut self.y_stage,
+                    &mut self.scratch,
+                    &self.ones,
+                    &self.ones,
+                    &mut self.rhs_evaluations,
+                );
             }
-            system.rhs(t, y, &mut self.k[..n]);
-            self.rhs_evaluations += 1;
-            // The error estimate is not used: unit tolerances.
-            let _ = rk::attempt(
-                self.method,
-                system,
-                t,
-                h,
-                y,
-                &mut self.k,
-                &mut self.y_new,
-                &mut self.y_stage,
-                &mut self.scratch,
-                &self.ones,
-                &self.ones,
-                &mut self.rhs_evaluations,
-            );
             y.copy_from_slice(&self.y_new);
         }
     }

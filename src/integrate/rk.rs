@@ -113,20 +113,19 @@ fn run_stages<S: OdeSystem + ?Sized>(
     }
 }
 
-/// One Dormand-Prince 5 step of fixed size `h` without error estimate:
-/// `y <- y + h sum b_j k_j` (six evaluations; `k` holds 6 stages).
-pub(crate) fn fixed_dopri5_step<S: OdeSystem + ?Sized>(
+/// Stages 2-6 of a Dormand-Prince 5 step (stage 1 already in `k`) and its
+/// fifth-order solution into `y_new`.
+#[allow(clippy::too_many_arguments)]
+fn dopri5_solution<S: OdeSystem + ?Sized>(
     system: &mut S,
     t: f64,
     h: f64,
-    y: &mut [f64],
+    y: &[f64],
     k: &mut [f64],
     y_stage: &mut [f64],
+    y_new: &mut [f64],
     rhs_evaluations: &mut u64,
 ) {
-    let n = y.len();
-    system.rhs(t, y, &mut k[..n]);
-    *rhs_evaluations += 1;
     run_stages(
         system,
         &dp5::A,
@@ -139,8 +138,25 @@ pub(crate) fn fixed_dopri5_step<S: OdeSystem + ?Sized>(
         y_stage,
         rhs_evaluations,
     );
-    combine(y, h, dp5::A[6], k, n, y_stage);
-    y.copy_from_slice(y_stage);
+    combine(y, h, dp5::A[6], k, y.len(), y_new);
+}
+
+/// One Dormand-Prince 5 step of fixed size `h` without error estimate
+/// (six evaluations, no FSAL stage): `y_new = y + h sum b_j k_j`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fixed_dopri5_step<S: OdeSystem + ?Sized>(
+    system: &mut S,
+    t: f64,
+    h: f64,
+    y: &[f64],
+    k: &mut [f64],
+    y_stage: &mut [f64],
+    y_new: &mut [f64],
+    rhs_evaluations: &mut u64,
+) {
+    system.rhs(t, y, &mut k[..y.len()]);
+    *rhs_evaluations += 1;
+    dopri5_solution(system, t, h, y, k, y_stage, y_new, rhs_evaluations);
 }
 
 /// Error scale of component `i` (Hairer's `sk`).
@@ -191,19 +207,7 @@ pub(crate) fn attempt<S: OdeSystem + ?Sized>(
     let n = y.len();
     match method {
         Method::Dopri5 => {
-            run_stages(
-                system,
-                &dp5::A,
-                &dp5::C,
-                1..6,
-                t,
-                h,
-                y,
-                k,
-                y_stage,
-                rhs_evaluations,
-            );
-            combine(y, h, dp5::A[6], k, n, y_new);
+            dopri5_solution(system, t, h, y, k, y_stage, y_new, rhs_evaluations);
             if first_non_finite(y_new).is_some() {
                 return non_finite_cause(&k[..6 * n]);
             }

@@ -130,17 +130,9 @@ pub struct FloquetMode {
     pub growth_rate_per_s: f64,
     /// `arg(mu) / (2 pi T)` (Hz, in `[0, 1/(2T)]`).
     pub wave_frame_frequency_hz: f64,
-    /// Where the mode lives: `stator`, `rotor` (largest harmonic), `layer`
+    /// Where the mode lives (its largest share): `stator`, `rotor`, `layer`
     /// (the points' shear) or `rigid` (rotor position and speed).
     pub body: &'static str,
-    /// Harmonic of the largest share (structure only).
-    pub harmonic: usize,
-    /// That part's share of the mode (squared scaled amplitude).
-    pub share: f64,
-    /// Lab frequency of that harmonic's part (Hz) and its travel:
-    /// `forward` (to +x), `backward`, or `standing` (constant mode).
-    pub lab_frequency_hz: f64,
-    pub travel: &'static str,
     /// The stator's and the rotor's largest harmonic.
     pub stator_part: HarmonicPart,
     pub rotor_part: HarmonicPart,
@@ -198,10 +190,7 @@ struct FloquetMap<'m> {
     /// Floquet state dimension (the transient's without accumulators).
     n: usize,
     full: Vec<f64>,
-    shifts: usize,
-    steps: usize,
-    map_time_s: f64,
-    /// `s j Omega / n` per harmonic j (rad/s).
+    /// Drive angular frequency (rad/s); harmonic `j` turns at `s j omega / n`.
     omega: f64,
     direction: f64,
     n_op: usize,
@@ -222,8 +211,6 @@ impl FloquetMap<'_> {
         self.to_base_frame(z, shifts, time);
     }
 
-    /// Turns the harmonics back by the wave's travel over `time`, renumbers
-    /// the points by `shifts` and removes the rotor's nominal travel.
     /// Turns every harmonic pair of both bodies by `sign` times the wave's
     /// phase over `time`: `(a + i b) e^{sign i phi}`.
     fn turn_harmonics(&self, z: &mut [f64], time: f64, sign: f64) {
@@ -286,6 +273,8 @@ impl FloquetMap<'_> {
         self.to_base_frame(z, shifts, time);
     }
 
+    /// Turns the harmonics back by the wave's travel over `time`, renumbers
+    /// the points by `shifts` and removes the rotor's nominal travel.
     fn to_base_frame(&self, z: &mut [f64], shifts: usize, time: f64) {
         let l = &self.layout;
         self.turn_harmonics(z, time, -1.0);
@@ -392,9 +381,6 @@ pub fn analyze(
         stepper: FixedStepper::with_method(layout.dim(), options.scheme),
         n,
         full: vec![0.0; layout.dim()],
-        shifts: options.shifts,
-        steps: options.shifts * options.steps_per_shift,
-        map_time_s: options.shifts as f64 * shift_time,
         omega,
         direction: state.wave_direction,
         n_op: model.geometry.n_waves,
@@ -416,7 +402,9 @@ pub fn analyze(
     let amplitude = state.report.operating_amplitude_m;
     let scale = scales(&layout, &z, amplitude, omega, spacing_m, drift);
 
-    let (shifts, time, steps) = (map.shifts, map.map_time_s, map.steps);
+    let shifts = options.shifts;
+    let steps = shifts * options.steps_per_shift;
+    let time = shifts as f64 * shift_time;
     let mut pz = z.clone();
     map.apply(&mut pz, shifts, time, steps);
     let orbit_residual = pz
@@ -425,25 +413,6 @@ pub fn analyze(
         .zip(&scale)
         .map(|((a, b), s)| ((a - b) / s).abs())
         .fold(0.0, f64::max);
-    if std::env::var_os("USM_STABILITY_DEBUG").is_some() {
-        let mut r: Vec<(f64, usize)> = pz
-            .iter()
-            .zip(&z)
-            .zip(&scale)
-            .enumerate()
-            .map(|(i, ((a, b), s))| (((a - b) / s).abs(), i))
-            .collect();
-        r.sort_by(|a, b| b.0.total_cmp(&a.0));
-        for (v, i) in r.iter().take(8) {
-            eprintln!(
-                "residual {v:.3e} at component {i} (shear from {}, c {}, z {:.4e}, Pz {:.4e})",
-                layout.shear().start,
-                layout.c(),
-                z[*i],
-                pz[*i]
-            );
-        }
-    }
 
     // The scaled derivative by central differences.
     let mut jac = DMatrix::<f64>::zeros(n, n);
@@ -574,6 +543,12 @@ pub fn analyze(
             continue;
         }
         let growth = mu.norm().ln() / time;
+        // The eigenvector is needed to report a mode, or to tell whether a
+        // growing one moves the structure at all.
+        if growth <= 0.0 && modes.len() >= options.reported_modes {
+            largest = largest.max(growth);
+            continue;
+        }
         let x = eigenvector(*mu);
         let mode = describe_mode(
             &layout,
@@ -663,13 +638,12 @@ fn describe_mode(
     let largest_harmonic = |q: usize, v: usize, dim: usize| -> HarmonicPart {
         let mut best = (0usize, -1.0);
         for j in 0..=(dim - 1) / 2 {
-            let idx: Vec<usize> = if j == 0 {
-                vec![q, v]
+            let h = if j == 0 {
+                part(q) + part(v)
             } else {
                 let (c, s) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
-                vec![q + c, q + s, v + c, v + s]
+                [q + c, q + s, v + c, v + s].into_iter().map(part).sum()
             };
-            let h: f64 = idx.into_iter().map(part).sum();
             if h > best.1 {
                 best = (j, h);
             }
@@ -704,34 +678,23 @@ fn describe_mode(
     };
     let stator_part = largest_harmonic(layout.qs().start, layout.vs().start, layout.ns);
     let rotor_part = largest_harmonic(layout.qr().start, layout.vr().start, layout.nr);
-    let (body, named) = if stator + rotor < 1e-6 * total {
-        (if rigid > layer { "rigid" } else { "layer" }, None)
-    } else if stator_part.share >= rotor_part.share {
-        ("stator", Some(&stator_part))
-    } else {
-        ("rotor", Some(&rotor_part))
-    };
-    let (harmonic, share, lab_hz, travel) = match named {
-        Some(p) => (p.harmonic, p.share, p.lab_frequency_hz, p.travel),
-        None => (
-            0,
-            (layer.max(rigid)) / total,
-            wave_frame.abs() / (2.0 * PI),
-            "standing",
-        ),
-    };
+    let body = [
+        ("stator", stator),
+        ("rotor", rotor),
+        ("layer", layer),
+        ("rigid", rigid),
+    ]
+    .into_iter()
+    .max_by(|a, b| a.1.total_cmp(&b.1))
+    .map_or("stator", |(name, _)| name);
     FloquetMode {
         multiplier_re: mu.re,
         multiplier_im: mu.im,
         growth_rate_per_s: growth,
         wave_frame_frequency_hz: wave_frame / (2.0 * PI),
         body,
-        harmonic,
-        share,
-        lab_frequency_hz: lab_hz,
-        travel,
-        stator_part: stator_part.clone(),
-        rotor_part: rotor_part.clone(),
+        stator_part,
+        rotor_part,
         stator_share: stator / total,
         rotor_share: rotor / total,
         layer_share: layer / total,

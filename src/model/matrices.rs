@@ -120,7 +120,7 @@ pub fn static_equilibrium(
     layer: &LayerProperties,
     width_m: f64,
     model_preload_n: f64,
-) -> StaticEquilibrium {
+) -> Option<StaticEquilibrium> {
     // Unknowns (q_s, d = q_s - q_r) on the common harmonics: in (q_s, q_r)
     // the stiff layer (k_N ~ 4e13) over the soft foundation (k_s ~ 1e6 N/m^3)
     // makes the system ill-conditioned (~1e7); in (q_s, d) it is triangular
@@ -147,10 +147,12 @@ pub fn static_equilibrium(
     a.view_mut((n, n), (n, n)).copy_from(&(-(&kr + &c)));
     let mut f = DVector::zeros(2 * n);
     f[n] = -model_preload_n;
+    // Singular or overflowing only for parameters far outside any motor
+    // (found by the fuzzer: a stiffness of 1e300 next to one of 1e-168).
     let sol = a
         .lu()
         .solve(&f)
-        .expect("static stiffness is regular: stator foundation and layer carry the preload");
+        .filter(|x| x.iter().all(|v| v.is_finite()))?;
     let mut stator_q = DVector::zeros(stator_basis.dim());
     let mut rotor_q = DVector::zeros(rotor_basis.dim());
     for i in 0..n {
@@ -166,11 +168,11 @@ pub fn static_equilibrium(
     } else {
         f64::NEG_INFINITY
     };
-    StaticEquilibrium {
+    Some(StaticEquilibrium {
         stator_q,
         rotor_q,
         pressure_pa,
         layer_compression_m: pressure_pa / layer.normal_stiffness_n_m3,
         spring_end_m,
-    }
+    })
 }

@@ -317,7 +317,12 @@ impl Model {
             &layer,
             s,
             model_preload_n,
-        );
+        )
+        .ok_or_else(|| {
+            ScenarioError::new(
+                "the static equilibrium under the preload has no finite solution: the stiffnesses (stator foundation, contact layer, rotor and its disc spring) are singular or overflow together; check the [motor] and [overrides] values",
+            )
+        })?;
         // The Kelvin-Voigt layer is linear only for compressions well below
         // its height; one beyond it is outside the model.
         if static_state.layer_compression_m >= p.layer_height_m {

@@ -402,7 +402,8 @@ fn stator_quality_factor_sets_modal_damping() {
     let m = &model.stator_matrices;
     let omega = 2.0 * PI * 38_700.0;
     let zeta = m.damping[(i, i)] / (2.0 * omega * m.mass[(i, i)]);
-    assert!(rel(zeta, 1.0 / (2.0 * 500.0)) < 1e-9);
+    let q = usm::scenario::MotorParameters::usr60().stator_quality_factor;
+    assert!(rel(zeta, 1.0 / (2.0 * q)) < 1e-9);
 }
 
 #[test]

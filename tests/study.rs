@@ -38,6 +38,24 @@ fn study(dir: &Path, name: &str, body: &str) -> String {
     path.display().to_string()
 }
 
+/// The speed `usm steady` gives on usr60-operation at 41 kHz and `torque_nm`.
+fn steady_speed_rpm(torque_nm: f64) -> f64 {
+    let base = format!("{ROOT}/scenarios/usr60-operation.toml");
+    let t = torque_nm.to_string();
+    let (code, o, e) = usm(&[
+        "steady",
+        &base,
+        "--torque-nm",
+        &t,
+        "--frequency-hz",
+        "41000",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{o}{e}");
+    let v: Value = serde_json::from_str(&o).unwrap();
+    num(&v, "speed_rpm")
+}
+
 fn summary(out: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
@@ -230,8 +248,9 @@ fn steady_speed_torque_is_monotone_and_mirrors_with_the_phase() {
         speeds[0] > speeds[1] && speeds[1] > speeds[2] && speeds[2] > 0.0,
         "{speeds:?}"
     );
-    // The usr60-operation characteristic (usm steady): 312.09 rpm at 0.05 N m.
-    assert!((speeds[0] - 312.0863).abs() < 1e-3, "{speeds:?}");
+    // The same point as `usm steady` solves it on its own.
+    let direct = steady_speed_rpm(0.05);
+    assert!((speeds[0] - direct).abs() < 1e-6 * direct, "{speeds:?} vs {direct}");
     for (p, v) in fp.iter().zip([0.05, 0.3, 0.55]) {
         assert!((num(p, "torque_nm") - v).abs() < 1e-9);
         assert!(num(p, "efficiency") > 0.0 && num(p, "efficiency") < 1.0);
@@ -428,21 +447,25 @@ fn bad_study_inputs_name_the_field() {
 #[test]
 fn steady_speed_point_matches_the_torque_point() {
     let dir = tmp("speed");
-    // The speed the torque study finds at 0.3 N m (steady_speed_torque_...).
+    // The speed `usm steady` finds at 0.3 N m, prescribed to the rig.
+    let speed = steady_speed_rpm(0.3);
     let file = study(
         &dir,
         "v.toml",
-        "engine = \"steady\"\nprotocol = \"speed_torque\"\nstability = true\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [188.48503441746027]\n",
+        &format!(
+            "engine = \"steady\"\nprotocol = \"speed_torque\"\nstability = true\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [{speed:?}]\n"
+        ),
     );
     let out = dir.join("out");
     let (code, o, e) = usm(&["study", &file, "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{o}{e}");
     let s = summary(&out);
     let p = &s["points"][0];
-    assert_eq!(num(p, "speed_rpm"), 188.48503441746027);
+    // (the decimal text through TOML and JSON may move the last bit)
+    assert!((num(p, "speed_rpm") - speed).abs() < 1e-12 * speed);
     let t = num(p, "torque_nm");
     eprintln!(
-        "torque at 188.485 rpm: {t} N m, growth {}",
+        "torque at {speed} rpm: {t} N m, growth {}",
         num(p, "largest_growth_rate_per_s")
     );
     assert!((t - 0.3).abs() < 1e-6, "{t}");

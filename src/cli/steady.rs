@@ -315,6 +315,10 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     let branch = solver
         .continuation(&start_op, &o, Some(&start.unknowns))
         .map_err(runtime)?;
+    if let Some(e) = &branch.end_error {
+        let last = branch.points.last().map_or(f64::NAN, |p| p.parameter);
+        eprintln!("warning: the branch ends at {last:.4}, short of the sweep end {b}: {e}");
+    }
     let jumps = direction.map(|d| branch.jumps(d)).unwrap_or_default();
     let stability = if args.stability {
         branch_stability(

@@ -5,6 +5,7 @@
 //! All quantities are SI. The planar model is a strip of width `s` at the
 //! contact radius, unrolled to a periodic line of `n_waves` wavelengths.
 
+pub mod admittance;
 pub mod basis;
 pub mod matrices;
 pub mod modes;

@@ -120,6 +120,8 @@ pub struct ModeTables {
     /// with the rotor face's `b w_r'`).
     pub stuck_lower: Vec<ModeRow>,
     pub stuck_upper: Vec<ModeRow>,
+    /// Small-signal admittance of the free stator near the operating mode.
+    pub free_stator_admittance: super::admittance::StatorAdmittance,
 }
 
 /// Groups eigenpairs by dominant harmonic; returns for each `m` the sorted
@@ -255,6 +257,7 @@ pub fn mode_tables(model: &Model) -> Result<ModeTables, String> {
         coupled_upper: upper,
         stuck_lower,
         stuck_upper,
+        free_stator_admittance: super::admittance::stator_admittance_summary(model),
     })
 }
 
@@ -316,6 +319,7 @@ impl ModeTables {
             "m", "f1 [Hz]", "f1/f_op", "Omega1 [Hz]", "O1/f_op", "f2 [Hz]", "f2/f_op", "Omega2 [Hz]", "O2/f_op"
         ));
         out.push_str(&Self::pair_table(&self.stuck_lower, &self.stuck_upper));
+        out.push_str(&self.free_stator_admittance.to_text());
         out
     }
 

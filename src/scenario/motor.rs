@@ -167,8 +167,8 @@ motor_parameters! {
         "seed Table 2.2 prints k_r = 1e6 N/m; used per area, 1e6 N/m^3 (disc spring)";
     rotor_foundation_damping_ns_m3: "N s/m^3" = 2.0e2, NonNegative,
         "seed Table 2.2 prints d_r = 200 kg/s; used per area, 200 kg/(m^2 s) (rubber layer)";
-    stator_quality_factor: "1" = 500.0, Positive,
-        "not in the seed (d_s is used but not given): Q = 500 of the operating mode keeps the measured resonance/antiresonance pair 38.7/38.9 kHz (Fig. 4.4) resolved (half-power bandwidth 77 Hz); sets the stator's viscous damping per area";
+    stator_quality_factor: "1" = 272.0, Positive,
+        "not in the seed (d_s is used but not given): from the free stator's admittance at the rig's voltage. Seed Fig. 4.6: the phase minimum falls from -60 deg at 5 V to about 0 deg at 150 V (internal damping rising with the voltage); a Butterworth-Van Dyke circle touches 0 deg at Q C_m/C0 = 2, and this model's coupling is C_m/C0 = 0.00736 (usm modes, block e), so Q = 272 (phase minimum 0.1 deg). The same Q gives 2.87 um at 120 V rms 400 Hz above the loaded resonance (measured 2.7 um, Fig. 4.38); docs/squeal.md";
     piezo_h31_n_c: "N/C" = -2.0e8, NonZero,
         "seed Table 2.2, h31 (plane stress)";
     piezo_beta33_m_f: "m/F" = 9.0e7, Positive,

@@ -76,6 +76,9 @@ pub struct BranchPoint {
     pub unknowns: Vec<f64>,
 }
 
+/// Relative amplitude change below which a landing is the state left.
+pub const SAME_STATE_AMPLITUDE: f64 = 1e-3;
+
 /// Where a quasi-static sweep jumps.
 #[derive(Debug, Clone, Serialize)]
 pub struct Jump {
@@ -101,6 +104,10 @@ pub struct Branch {
     pub turning_points: Vec<usize>,
     pub steps: usize,
     pub contact_evaluations: usize,
+    /// Why the branch stops short of the requested end, when it does: the
+    /// exact solve at the end value failed after the branch had reached it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_error: Option<String>,
 }
 
 struct Work {
@@ -148,6 +155,10 @@ impl Branch {
             let tp = &self.points[b];
             let v = tp.parameter;
             let before = out.len();
+            // A landing on the state it left is no jump: a cluster of
+            // turning points where the branch wiggles within the corrector's
+            // tolerance (seen near folds at low drive voltage).
+            let mut spurious = false;
             for (sj, &(c, d)) in segs.iter().enumerate() {
                 if sj == si || sj + 1 == si || sj == si + 1 {
                     continue;
@@ -158,13 +169,19 @@ impl Branch {
                     if (x0 - v) * (x1 - v) <= 0.0 && x1 != x0 {
                         let f = (v - x0) / (x1 - x0);
                         let lerp = |p: f64, q: f64| p + f * (q - p);
+                        let to = lerp(
+                            w[0].report.operating_amplitude_m,
+                            w[1].report.operating_amplitude_m,
+                        );
+                        let from = tp.report.operating_amplitude_m;
+                        if (to - from).abs() <= SAME_STATE_AMPLITUDE * from.abs() {
+                            spurious = true;
+                            break;
+                        }
                         out.push(Jump {
                             parameter: v,
                             from_amplitude_m: tp.report.operating_amplitude_m,
-                            to_amplitude_m: lerp(
-                                w[0].report.operating_amplitude_m,
-                                w[1].report.operating_amplitude_m,
-                            ),
+                            to_amplitude_m: to,
                             from_speed_rpm: tp.report.speed_rpm,
                             to_speed_rpm: lerp(w[0].report.speed_rpm, w[1].report.speed_rpm),
                             from_torque_nm: tp.report.torque_nm,
@@ -175,7 +192,7 @@ impl Branch {
                     }
                 }
             }
-            if out.len() == before {
+            if out.len() == before && !spurious {
                 out.push(Jump {
                     parameter: v,
                     from_amplitude_m: tp.report.operating_amplitude_m,
@@ -419,6 +436,7 @@ impl SteadySolver<'_> {
         let mut h = 0.25 * h_max;
         let mut points = vec![self.branch_point(op, par, &w, &y, t[nu], false)?];
         let mut turning = Vec::new();
+        let mut end_error = None;
         let end_mu = options.end / mu_scale;
         let mut steps = 0;
         while steps < options.max_steps {
@@ -447,14 +465,18 @@ impl SteadySolver<'_> {
                 let xg: Vec<f64> = (0..nu)
                     .map(|i| (y[i] + frac * (yn[i] - y[i])) * w.col[i])
                     .collect();
-                let st = self.solve(&ope, Some(&xg))?;
-                points.push(BranchPoint {
-                    parameter: options.end,
-                    parameter_rate: t[nu],
-                    turning_point: false,
-                    report: st.report,
-                    unknowns: st.unknowns,
-                });
+                // A failure here loses nothing already computed: the branch
+                // ends at its last converged point and says why.
+                match self.solve(&ope, Some(&xg)) {
+                    Ok(st) => points.push(BranchPoint {
+                        parameter: options.end,
+                        parameter_rate: t[nu],
+                        turning_point: false,
+                        report: st.report,
+                        unknowns: st.unknowns,
+                    }),
+                    Err(e) => end_error = Some(e.to_string()),
+                }
                 break;
             }
             w.row = self.rows_at(op, par, &w, &yn)?;
@@ -532,6 +554,7 @@ impl SteadySolver<'_> {
             parameter: par,
             points,
             turning_points: turning,
+            end_error,
             steps,
             contact_evaluations: self.evaluations - evals0,
         })

@@ -70,6 +70,10 @@ pub const ORBIT_RESIDUAL_LIMIT: f64 = 1e-2;
 /// the structure (docs/steady.md).
 pub const LAYER_ONLY_SHARE: f64 = 1e-2;
 
+/// Rigid share above which a multiplier of 1 is the rotor angle's neutral
+/// mode (under a prescribed speed), not a growing or decaying one.
+pub const RIGID_NEUTRAL_SHARE: f64 = 0.99;
+
 /// How the map and its derivative are computed.
 #[derive(Debug, Clone, Copy)]
 pub struct StabilityOptions {
@@ -561,6 +565,15 @@ pub fn analyze(
             state.wave_direction,
             model.geometry.n_waves,
         );
+        // Under a prescribed speed the rotor's angle is a second neutral
+        // coordinate: shifting it moves nothing (the bodies are uniform), so its
+        // multiplier is 1 to round-off and its mode purely rigid.
+        if mode.rigid_share > RIGID_NEUTRAL_SHARE
+            && mu.im.abs() < 1e-9
+            && (mu.norm() - 1.0).abs() < 1e-7
+        {
+            continue;
+        }
         // A growing mode that hardly moves the structure (below 1 % of its
         // displacement-equivalent amplitude) is kept apart: see
         // LAYER_ONLY_SHARE.

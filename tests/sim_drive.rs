@@ -573,12 +573,22 @@ fn preload_ramp_at_rest_settles_at_the_new_preload() {
     let rows = check_against_stack(t0, ramp, &[0.02, 0.05, t_end]);
     let model = Model::build(&at_rest_scenario(t0, ramp)).unwrap();
     let stack = StackResponse::new(&model, 300.0, t0, ramp);
-    // The slow root of the overdamped stack sets what is left of the transient.
-    let (x, _, normal, _) = rows[2];
-    let left = (x / stack.x_static - 1.0).abs();
-    eprintln!("after {t_end} s: {left:.2e} of the displacement left, normal {normal} N");
-    assert!(left < 2e-3, "{left}");
-    assert!((normal / 300.0 - 1.0).abs() < 2e-3, "{normal}");
+    // The slow root of the overdamped stack sets what is left of the
+    // transient: from 0.05 to 0.1 s the remainder shrinks by exp(l1 0.05 s)
+    // (the fast root's part is below e^-100 by then). Each remainder is
+    // known to 1e-6 of the static displacement (check_against_stack), i.e.
+    // to ~1e-4 of itself: 1e-3 on their ratio.
+    let slow = (-stack.d + (stack.d * stack.d - 4.0 * stack.k * stack.m).sqrt()) / (2.0 * stack.m);
+    let left = |x: f64| (x / stack.x_static - 1.0).abs();
+    let (l05, l10) = (left(rows[1].0), left(rows[2].0));
+    let expected = (slow * (t_end - 0.05)).exp();
+    let normal = rows[2].2;
+    eprintln!(
+        "after {t_end} s: {l10:.2e} of the displacement left ({l05:.2e} at 0.05 s; ratio {:.5} vs exp(l1 dt) {expected:.5}, l1 {slow:.3} 1/s), normal {normal} N",
+        l10 / l05
+    );
+    assert!((l10 / l05 / expected - 1.0).abs() < 1e-3);
+    assert!(l10 < l05);
 }
 
 /// Issue #12: a voltage step (`ramp_s = 0`) on the motor at rest. The

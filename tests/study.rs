@@ -250,7 +250,10 @@ fn steady_speed_torque_is_monotone_and_mirrors_with_the_phase() {
     );
     // The same point as `usm steady` solves it on its own.
     let direct = steady_speed_rpm(0.05);
-    assert!((speeds[0] - direct).abs() < 1e-6 * direct, "{speeds:?} vs {direct}");
+    assert!(
+        (speeds[0] - direct).abs() < 1e-6 * direct,
+        "{speeds:?} vs {direct}"
+    );
     for (p, v) in fp.iter().zip([0.05, 0.3, 0.55]) {
         assert!((num(p, "torque_nm") - v).abs() < 1e-9);
         assert!(num(p, "efficiency") > 0.0 && num(p, "efficiency") < 1.0);

@@ -47,6 +47,11 @@ pub(super) struct SteadyArgs {
     /// Write SVG and PNG plots into this folder.
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// Reference points drawn on the matching plot (CSV: a header naming two
+    /// of frequency_hz, speed_rpm, torque_nm, amplitude_um, then x,y rows;
+    /// `#` lines are comments), e.g. measured curves to compare with.
+    #[arg(long, value_name = "CSV", requires = "plot")]
+    reference: Vec<PathBuf>,
     /// Time one steady solve (warm, from a neighbouring point) and a 50-point characteristic.
     #[arg(long)]
     bench: bool,
@@ -356,7 +361,12 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     }
     if let Some(dir) = &args.plot {
         let stable: Vec<Option<bool>> = out.stability.iter().map(|s| s.stable).collect();
-        for f in plot_branch(&branch, &stable, dir)? {
+        let references = args
+            .reference
+            .iter()
+            .map(|p| Reference::read(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        for f in plot_branch(&branch, &stable, &references, dir)? {
             if !args.json {
                 println!("wrote {}", f.display());
             }
@@ -625,14 +635,114 @@ fn write_csv(
         .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", path.display())))
 }
 
-/// File stem, title, x label, y label, points.
+/// File stem, title, x label, y label, points, the (x, y) quantities.
 type FigureSpec = (
     &'static str,
     &'static str,
     &'static str,
     &'static str,
     Vec<(f64, f64)>,
+    (Quantity, Quantity),
 );
+
+/// A plotted quantity, as a reference file names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Quantity {
+    FrequencyHz,
+    SpeedRpm,
+    TorqueNm,
+    AmplitudeUm,
+}
+
+impl Quantity {
+    const ALL: [(&'static str, Quantity); 4] = [
+        ("frequency_hz", Quantity::FrequencyHz),
+        ("speed_rpm", Quantity::SpeedRpm),
+        ("torque_nm", Quantity::TorqueNm),
+        ("amplitude_um", Quantity::AmplitudeUm),
+    ];
+
+    /// Factor from the file's unit to the plot's (frequency is drawn in kHz).
+    fn plot_scale(self) -> f64 {
+        if self == Quantity::FrequencyHz {
+            1e-3
+        } else {
+            1.0
+        }
+    }
+}
+
+/// Points from a reference CSV, in plot units.
+struct Reference {
+    label: String,
+    axes: (Quantity, Quantity),
+    points: Vec<(f64, f64)>,
+}
+
+impl Reference {
+    fn read(path: &Path) -> Result<Self, CliError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CliError::Input(format!("--reference {}: {e}", path.display())))?;
+        let bad = |line: usize, what: String| {
+            CliError::Input(format!(
+                "--reference {} line {line}: {what}",
+                path.display()
+            ))
+        };
+        let mut rows = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        let (hl, header) = rows.next().ok_or_else(|| {
+            bad(
+                1,
+                "no header line (expected e.g. frequency_hz,speed_rpm)".into(),
+            )
+        })?;
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        let allowed = Quantity::ALL.map(|(n, _)| n).join(", ");
+        let quantity = |name: &str| {
+            Quantity::ALL
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, q)| *q)
+                .ok_or_else(|| bad(hl, format!("column `{name}`: allowed {allowed}")))
+        };
+        if names.len() != 2 {
+            return Err(bad(
+                hl,
+                format!("header `{header}`: expected two columns of {allowed}"),
+            ));
+        }
+        let axes = (quantity(names[0])?, quantity(names[1])?);
+        let mut points = Vec::new();
+        for (i, l) in rows {
+            let v: Vec<&str> = l.split(',').map(str::trim).collect();
+            let num = |t: &str| {
+                t.parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| bad(i, format!("`{t}` is not a finite number")))
+            };
+            if v.len() != 2 {
+                return Err(bad(i, format!("`{l}`: expected two numbers")));
+            }
+            points.push((
+                num(v[0])? * axes.0.plot_scale(),
+                num(v[1])? * axes.1.plot_scale(),
+            ));
+        }
+        let label = path
+            .file_stem()
+            .map_or("reference".into(), |s| s.to_string_lossy().into_owned());
+        Ok(Self {
+            label,
+            axes,
+            points,
+        })
+    }
+}
 
 /// Plots of a branch: the characteristic (torque over speed) or the resonance
 /// curve (amplitude and speed over frequency), turning points marked. No
@@ -640,6 +750,7 @@ type FigureSpec = (
 fn plot_branch(
     branch: &Branch,
     stable: &[Option<bool>],
+    references: &[Reference],
     dir: &Path,
 ) -> Result<Vec<PathBuf>, CliError> {
     std::fs::create_dir_all(dir)
@@ -655,6 +766,7 @@ fn plot_branch(
                 pts.iter()
                     .map(|p| (p.report.torque_nm, p.report.speed_rpm))
                     .collect(),
+                (Quantity::TorqueNm, Quantity::SpeedRpm),
             ),
             (
                 "characteristic-amplitude",
@@ -664,6 +776,7 @@ fn plot_branch(
                 pts.iter()
                     .map(|p| (p.report.speed_rpm, p.report.operating_amplitude_m * 1e6))
                     .collect(),
+                (Quantity::SpeedRpm, Quantity::AmplitudeUm),
             ),
         ],
         Parameter::FrequencyHz => vec![
@@ -675,6 +788,7 @@ fn plot_branch(
                 pts.iter()
                     .map(|p| (p.parameter * 1e-3, p.report.operating_amplitude_m * 1e6))
                     .collect(),
+                (Quantity::FrequencyHz, Quantity::AmplitudeUm),
             ),
             (
                 "resonance-speed",
@@ -684,12 +798,14 @@ fn plot_branch(
                 pts.iter()
                     .map(|p| (p.parameter * 1e-3, p.report.speed_rpm))
                     .collect(),
+                (Quantity::FrequencyHz, Quantity::SpeedRpm),
             ),
         ],
     };
     let marks: Vec<usize> = branch.turning_points.clone();
     let mut written = Vec::new();
-    for (file, title, xl, yl, data) in figs {
+    for (file, title, xl, yl, data, axes) in figs {
+        let refs: Vec<&Reference> = references.iter().filter(|r| r.axes == axes).collect();
         let svg = dir.join(format!("{file}.svg"));
         draw(
             SVGBackend::new(&svg, (900, 480)).into_drawing_area(),
@@ -699,6 +815,7 @@ fn plot_branch(
             &data,
             &marks,
             stable,
+            &refs,
         )
         .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", svg.display())))?;
         written.push(svg);
@@ -711,6 +828,7 @@ fn plot_branch(
             &data,
             &marks,
             stable,
+            &refs,
         )
         .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", png.display())))?;
         written.push(png);
@@ -726,12 +844,26 @@ fn draw<DB: DrawingBackend>(
     data: &[(f64, f64)],
     marks: &[usize],
     stable: &[Option<bool>],
+    references: &[&Reference],
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
 {
-    let mut chart =
-        super::plot::chart_frame(&root, title, x_label, y_label, data.iter().copied(), 0.03)?;
+    let all = data
+        .iter()
+        .copied()
+        .chain(references.iter().flat_map(|r| r.points.iter().copied()));
+    let mut chart = super::plot::chart_frame(&root, title, x_label, y_label, all, 0.03)?;
+    for r in references {
+        chart
+            .draw_series(
+                r.points
+                    .iter()
+                    .map(|&p| Cross::new(p, 7, BLACK.stroke_width(2))),
+            )?
+            .label(r.label.clone())
+            .legend(|(x, y)| Cross::new((x + 8, y), 5, BLACK.stroke_width(2)));
+    }
     if stable.len() != data.len() {
         chart
             .draw_series(LineSeries::new(data.iter().copied(), BLUE.stroke_width(2)))?

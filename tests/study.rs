@@ -1,7 +1,7 @@
 //! `usm study`: the transient engine gives what `usm run` gives point by
 //! point, resume runs only the missing points, the steady speed-torque study
 //! is monotone and mirrors with the drive phase, Slurm scripts and
-//! `--collect`, and input errors name the field.
+//! `--collect`, `--bench`, and input errors name the field.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -250,7 +250,10 @@ fn steady_speed_torque_is_monotone_and_mirrors_with_the_phase() {
     );
     // The same point as `usm steady` solves it on its own.
     let direct = steady_speed_rpm(0.05);
-    assert!((speeds[0] - direct).abs() < 1e-6 * direct, "{speeds:?} vs {direct}");
+    assert!(
+        (speeds[0] - direct).abs() < 1e-6 * direct,
+        "{speeds:?} vs {direct}"
+    );
     for (p, v) in fp.iter().zip([0.05, 0.3, 0.55]) {
         assert!((num(p, "torque_nm") - v).abs() < 1e-9);
         assert!(num(p, "efficiency") > 0.0 && num(p, "efficiency") < 1.0);
@@ -353,6 +356,42 @@ fn slurm_script_and_collect() {
     assert_eq!(code, 2);
     assert!(err.contains("--point = 4: must be 0..=3"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--bench` runs the study with one job and with two and prints the
+/// speedup (its value is a benchmark's, not asserted here).
+#[test]
+fn bench_mode_prints_the_speedup() {
+    let file = format!("{ROOT}/scenarios/study-transient-smoke.toml");
+    let (code, stdout, err) = usm(&["study", &file, "--bench", "--jobs", "2", "--quiet"]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(stdout.contains("--jobs 1: "), "{stdout}");
+    assert!(stdout.contains("--jobs 2: "), "{stdout}");
+    assert_eq!(
+        stdout.matches(" ran: ").count(),
+        4,
+        "no cached point: {stdout}"
+    );
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("speedup "))
+        .unwrap_or_else(|| panic!("no speedup line: {stdout}"));
+    assert!(line.contains("x with --jobs 2 ("), "{line}");
+    assert!(
+        stdout.contains("summaries with --jobs 1 and --jobs 2: identical"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("target 1.8x with 2 jobs: "), "{stdout}");
+    let (code, _, err) = usm(&["study", &file, "--bench", "--jobs", "1"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--jobs = 1 with --bench"), "{err}");
+    assert!(err.contains("must be at least 2"), "{err}");
+    let (code, _, err) = usm(&["study", &file, "--bench", "--out", "/tmp/x"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("'--bench' cannot be used with '--out"),
+        "{err}"
+    );
 }
 
 #[test]

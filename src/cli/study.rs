@@ -36,10 +36,19 @@ pub(super) struct StudyArgs {
     /// Memory per task (Slurm format, e.g. 2G; default: estimated).
     #[arg(long, requires = "slurm")]
     slurm_mem: Option<String>,
+    /// Benchmark: run the study with --jobs 1, then with --jobs N (default:
+    /// all cores), each into a fresh temporary folder; print the wall times
+    /// and the speedup.
+    #[arg(long, conflicts_with_all = ["point", "collect", "slurm", "out"])]
+    bench: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
 }
+
+/// Issue #11: a 4-point transient study on 2 cores at least this much
+/// faster than with `--jobs 1`.
+pub const TARGET_SPEEDUP_2_JOBS: f64 = 1.8;
 
 fn runtime(e: impl std::fmt::Display) -> CliError {
     CliError::Runtime(e.to_string())
@@ -96,11 +105,12 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
         };
         let (f, cached) = point(&study, p, &out)?;
         println!(
-            "point {k}/{n} [{}] {} {}: {}",
+            "point {k}/{n} [{}] {} {}: {} ({:.2} s)",
             p.key,
             inputs_text(p),
             if cached { "cached" } else { "ran" },
-            result_text(&f.result)
+            result_text(&f.result),
+            f.wall_s
         );
         return if f.result.status == "ok" {
             Ok(())
@@ -113,6 +123,36 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
+    if args.bench {
+        return bench(&study, jobs, args.quiet);
+    }
+    let (rows, _) = run_all(&study, &out, jobs, args.quiet)?;
+    let failed = rows.iter().filter(|r| r.status != "ok").count();
+    if failed > 0 {
+        return Err(CliError::Runtime(format!(
+            "{failed} of {n} points failed (their rows say why; summary in {})",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// What `run_all` measured of solving the points.
+struct Timing {
+    wall_s: f64,
+    /// CPU time of the process over the points (all threads), if readable.
+    cpu_s: Option<f64>,
+}
+
+/// Solves every point (those not stored) with `jobs` at once and writes the
+/// summary; the rows and the timing of the points.
+fn run_all(
+    study: &Study,
+    out: &Path,
+    jobs: usize,
+    quiet: bool,
+) -> Result<(Vec<PointResult>, Timing), CliError> {
+    let n = study.points.len();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -124,7 +164,7 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
         study.base_label,
         out.display()
     );
-    let bar = if args.quiet {
+    let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
         indicatif::ProgressBar::new(n as u64)
@@ -136,12 +176,13 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let t0 = std::time::Instant::now();
+    let cpu0 = cpu_time_s();
     let results: Vec<Result<PointFile, CliError>> = pool.install(|| {
         study
             .points
             .par_iter()
             .map(|p| {
-                let r = point(&study, p, &out);
+                let r = point(study, p, out);
                 bar.inc(1);
                 // suspend, not println: the line must show with the bar hidden too.
                 bar.suspend(|| match &r {
@@ -167,15 +208,110 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
     for r in results {
         files.push(r?);
     }
-    println!("{n} points in {:.2} s", t0.elapsed().as_secs_f64());
+    let timing = Timing {
+        wall_s: t0.elapsed().as_secs_f64(),
+        cpu_s: cpu_time_s().zip(cpu0).map(|(b, a)| b - a),
+    };
+    println!("{n} points in {:.2} s", timing.wall_s);
     let rows: Vec<PointResult> = files.into_iter().map(|f| f.result).collect();
-    write_summary(&study, &out, rows.clone(), Vec::new())?;
-    let failed = rows.iter().filter(|r| r.status != "ok").count();
-    if failed > 0 {
-        return Err(CliError::Runtime(format!(
-            "{failed} of {n} points failed (their rows say why; summary in {})",
-            out.display()
+    write_summary(study, out, rows.clone(), Vec::new())?;
+    Ok((rows, timing))
+}
+
+/// CPU time of this process, all threads (s), from /proc.
+fn cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name in parentheses; utime, stime are 14, 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on Linux.
+    Some(ticks / 100.0)
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|t| t.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+/// `--bench`: the study with one job and with `jobs`, each into a fresh
+/// temporary folder (no stored point is reused), and the speedup.
+fn bench(study: &Study, jobs: usize, quiet: bool) -> Result<(), CliError> {
+    if jobs < 2 {
+        return Err(CliError::Input(format!(
+            "--jobs = {jobs} with --bench (the default is this machine's cores): must be at least 2 (the benchmark compares --jobs 1 with --jobs N)"
         )));
+    }
+    let n = study.points.len();
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    println!(
+        "study bench {}: {n} points, engine {}, --jobs 1 then --jobs {jobs} ({cores} cores), load average {}",
+        study.name,
+        study.engine.name(),
+        load_average()
+    );
+    let mut walls = Vec::new();
+    let mut summaries = Vec::new();
+    for j in [1, jobs] {
+        let dir = std::env::temp_dir().join(format!("usm-study-bench-{}-j{j}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let r = run_all(study, &dir, j, quiet);
+        let summary = std::fs::read(dir.join("summary.csv"));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (
+            rows,
+            Timing {
+                wall_s: wall,
+                cpu_s: cpu,
+            },
+        ) = r?;
+        let failed = rows.iter().filter(|r| r.status != "ok").count();
+        if failed > 0 {
+            return Err(CliError::Runtime(format!(
+                "--bench: {failed} of {n} points failed with --jobs {j}"
+            )));
+        }
+        println!(
+            "--jobs {j}: {wall:.2} s wall, {} s CPU ({} cores busy on average), load average {}",
+            cpu.map_or("?".into(), |c| format!("{c:.2}")),
+            cpu.map_or("?".into(), |c| format!("{:.2}", c / wall)),
+            load_average()
+        );
+        walls.push(wall);
+        summaries.push(summary.map_err(runtime)?);
+    }
+    let speedup = walls[0] / walls[1];
+    println!(
+        "speedup {speedup:.2}x with --jobs {jobs} ({:.2} s -> {:.2} s, parallel efficiency {:.0} %)",
+        walls[0],
+        walls[1],
+        100.0 * speedup / jobs.min(n) as f64
+    );
+    println!(
+        "summaries with --jobs 1 and --jobs {jobs}: {}",
+        if summaries[0] == summaries[1] {
+            "identical"
+        } else {
+            "DIFFERENT"
+        }
+    );
+    if jobs == 2 {
+        println!(
+            "target {TARGET_SPEEDUP_2_JOBS}x with 2 jobs: {} ({speedup:.2}x)",
+            if speedup >= TARGET_SPEEDUP_2_JOBS {
+                "met"
+            } else {
+                "MISSED"
+            }
+        );
+    } else {
+        println!("target {TARGET_SPEEDUP_2_JOBS}x is for 2 jobs (--jobs 2)");
+    }
+    if summaries[0] != summaries[1] {
+        return Err(CliError::Runtime(
+            "--bench: the summaries with --jobs 1 and more jobs differ".into(),
+        ));
     }
     Ok(())
 }

@@ -16,9 +16,9 @@
 mod steady_common;
 
 use steady_common::*;
-use usm::analysis::{analyze, AnalysisOptions, Report};
+use usm::analysis::Report;
 use usm::model::Model;
-use usm::sim::{run, RunOptions};
+use usm::sim::RunOptions;
 use usm::steady::stability::{analyze as stability, StabilityOptions, StabilityReport};
 use usm::steady::{SteadyOptions, SteadySolver};
 
@@ -48,21 +48,14 @@ fn operate(model: &Model, speed_rpm: f64) -> (StabilityReport, Report) {
     }
     sc.simulation.duration_s = DURATION_S;
     let started = Model::build(&sc).unwrap();
-    let mut options = RunOptions::from_model(&started);
-    options.show_progress = false;
-    let out = std::env::temp_dir().join(format!(
-        "usm-beating-{}-{speed_rpm}.mcap",
-        std::process::id()
-    ));
-    let summary = run(&started, &options, &out).unwrap();
-    assert_eq!(summary.status, "completed");
-    let window = AnalysisOptions {
-        from_s: Some(DURATION_S - WINDOW_S),
-        to_s: Some(DURATION_S),
-        ..AnalysisOptions::default()
-    };
-    let tr = analyze(&out, &window).unwrap();
-    let _ = std::fs::remove_file(&out);
+    let options = RunOptions::from_model(&started);
+    let tr = run_and_analyze(
+        &started,
+        options,
+        &format!("beating-{speed_rpm}"),
+        DURATION_S - WINDOW_S,
+        DURATION_S,
+    );
     (floquet, tr)
 }
 

@@ -44,3 +44,49 @@ fn bad_inputs_give_one_line_errors() {
         "{err}"
     );
 }
+
+/// `--reference`: a measured curve drawn on the plot whose axes its header
+/// names; a bad file fails before any solve with the file, line and what is
+/// allowed.
+#[test]
+fn reference_points_are_checked_and_drawn() {
+    let dir = std::env::temp_dir().join(format!("usm-steady-ref-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "# measured\nfrequency_hz,rpm\n41000,100\n").unwrap();
+    let plots = dir.join("plots");
+    let (p, b) = (plots.to_str().unwrap(), bad.to_str().unwrap());
+    let sweep = [
+        "--torque-nm",
+        "0.1",
+        "--sweep-frequency",
+        "41000..40900",
+        "--points",
+        "3",
+    ];
+    let mut args = sweep.to_vec();
+    args.extend(["--plot", p, "--reference", b]);
+    let (code, err) = usm(&args);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("bad.csv line 2") && err.contains("`rpm`") && err.contains("speed_rpm"),
+        "{err}"
+    );
+    std::fs::write(&bad, "frequency_hz,speed_rpm\n41000,abc\n").unwrap();
+    let (code, err) = usm(&args);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("line 2") && err.contains("`abc`"), "{err}");
+    let good = dir.join("measured.csv");
+    std::fs::write(&good, "frequency_hz,speed_rpm\n40950,150\n").unwrap();
+    let mut args = sweep.to_vec();
+    args.extend(["--plot", p, "--reference", good.to_str().unwrap()]);
+    let (code, err) = usm(&args);
+    assert_eq!(code, 0, "{err}");
+    // Drawn on the speed plot (its legend names the file), not on the amplitude one.
+    let speed = std::fs::read_to_string(plots.join("resonance-speed.svg")).unwrap();
+    let amplitude = std::fs::read_to_string(plots.join("resonance-amplitude.svg")).unwrap();
+    assert!(speed.contains("measured") && !amplitude.contains("measured"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

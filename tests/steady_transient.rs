@@ -32,20 +32,13 @@ fn transient(model: &usm::model::Model, points: usize) -> (Report, f64) {
     let mut options = RunOptions::from_model(model);
     options.duration_s = DURATION_S;
     options.layer_points = points;
-    options.show_progress = false;
-    let out = std::env::temp_dir().join(format!(
-        "usm-steady-crosscheck-{}-{points}.mcap",
-        std::process::id()
-    ));
-    let summary = run(model, &options, &out).unwrap();
-    assert_eq!(summary.status, "completed");
-    let window = AnalysisOptions {
-        from_s: Some(DURATION_S - WINDOW_S),
-        to_s: Some(DURATION_S),
-        ..AnalysisOptions::default()
-    };
-    let tr = analyze(&out, &window).unwrap();
-    let _ = std::fs::remove_file(&out);
+    let tr = run_and_analyze(
+        model,
+        options,
+        &format!("steady-crosscheck-{points}"),
+        DURATION_S - WINDOW_S,
+        DURATION_S,
+    );
     let amp = tr.envelope_m.iter().sum::<f64>() / tr.envelope_m.len() as f64;
     (tr, amp)
 }

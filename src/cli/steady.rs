@@ -236,6 +236,12 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     if args.bench {
         return bench(&mut solver, &op);
     }
+    // Read before solving: a bad reference file fails at once.
+    let references = args
+        .reference
+        .iter()
+        .map(|p| Reference::read(p))
+        .collect::<Result<Vec<_>, _>>()?;
     let sweep = match (&args.sweep_speed, &args.sweep_frequency) {
         (Some(s), _) => Some((Parameter::SpeedRpm, parse_range("--sweep-speed", s)?)),
         (None, Some(s)) => Some((Parameter::FrequencyHz, parse_range("--sweep-frequency", s)?)),
@@ -361,11 +367,6 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     }
     if let Some(dir) = &args.plot {
         let stable: Vec<Option<bool>> = out.stability.iter().map(|s| s.stable).collect();
-        let references = args
-            .reference
-            .iter()
-            .map(|p| Reference::read(p))
-            .collect::<Result<Vec<_>, _>>()?;
         for f in plot_branch(&branch, &stable, &references, dir)? {
             if !args.json {
                 println!("wrote {}", f.display());
@@ -745,8 +746,9 @@ impl Reference {
 }
 
 /// Plots of a branch: the characteristic (torque over speed) or the resonance
-/// curve (amplitude and speed over frequency), turning points marked. No
-/// stability is computed yet, so the whole branch is drawn alike.
+/// curve (amplitude and speed over frequency), turning points marked, the
+/// stability verdicts when computed, and reference points on the plots
+/// whose axes they name.
 fn plot_branch(
     branch: &Branch,
     stable: &[Option<bool>],
@@ -809,9 +811,7 @@ fn plot_branch(
         let svg = dir.join(format!("{file}.svg"));
         draw(
             SVGBackend::new(&svg, (900, 480)).into_drawing_area(),
-            title,
-            xl,
-            yl,
+            (title, xl, yl),
             &data,
             &marks,
             stable,
@@ -822,9 +822,7 @@ fn plot_branch(
         let png = dir.join(format!("{file}.png"));
         draw(
             BitMapBackend::new(&png, (900, 480)).into_drawing_area(),
-            title,
-            xl,
-            yl,
+            (title, xl, yl),
             &data,
             &marks,
             stable,
@@ -836,11 +834,10 @@ fn plot_branch(
     Ok(written)
 }
 
+/// `labels`: title, x label, y label.
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
+    (title, x_label, y_label): (&str, &str, &str),
     data: &[(f64, f64)],
     marks: &[usize],
     stable: &[Option<bool>],

@@ -40,3 +40,27 @@ pub fn one_wave_model() -> Model {
     sc.model.n_waves = 1;
     Model::build(&sc).expect("model builds")
 }
+
+/// Runs `model` with `options` (progress off) into a temporary file named
+/// after `tag`, requires it to complete, and analyses the window `[from_s,
+/// to_s]` of it.
+pub fn run_and_analyze(
+    model: &Model,
+    mut options: usm::sim::RunOptions,
+    tag: &str,
+    from_s: f64,
+    to_s: f64,
+) -> usm::analysis::Report {
+    options.show_progress = false;
+    let out = std::env::temp_dir().join(format!("usm-{tag}-{}.mcap", std::process::id()));
+    let summary = usm::sim::run(model, &options, &out).unwrap();
+    assert_eq!(summary.status, "completed");
+    let window = usm::analysis::AnalysisOptions {
+        from_s: Some(from_s),
+        to_s: Some(to_s),
+        ..usm::analysis::AnalysisOptions::default()
+    };
+    let report = usm::analysis::analyze(&out, &window).unwrap();
+    let _ = std::fs::remove_file(&out);
+    report
+}

@@ -91,17 +91,41 @@ fn start_up_turns_and_standing_wave_does_not() {
 
 /// Records located topology changes (bracket and both states).
 #[derive(Default)]
-struct Changes(Vec<(f64, f64, Vec<f64>, Vec<f64>)>);
+/// Located signature changes: bracket, signatures (zone count, full contact
+/// in bit 32) before and after, states before and after.
+#[allow(clippy::type_complexity)]
+struct Changes(Vec<(f64, f64, u64, u64, Vec<f64>, Vec<f64>)>);
 
 impl usm::integrate::Observer for Changes {
     fn on_signature_change(&mut self, c: &usm::integrate::SignatureChange<'_>) {
         self.0.push((
             c.t_before,
             c.t,
+            c.before,
+            c.after,
             c.state_before.to_vec(),
             c.state_after.to_vec(),
         ));
     }
+}
+
+/// `(max|eps_dot|, max|v_s| + max|v_r|)` over the ring (m/s), on a fine grid.
+fn surface_rates(sys: &usm::sim::MotorSystem, y: &[f64]) -> (f64, f64) {
+    let model = sys.model;
+    let l = sys.layout;
+    let (sb, rb) = (&model.stator_basis, &model.rotor_basis);
+    let cd = y[l.cd()];
+    let length = model.geometry.model_length_m;
+    let (mut gap, mut vs_max, mut vr_max) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..20_000 {
+        let x = i as f64 * length / 20_000.0;
+        let d1 = sb.eval(&y[l.qs()], x).d1 - rb.eval(&y[l.qr()], x).d1;
+        let (vs, vr) = (sb.value(&y[l.vs()], x), rb.value(&y[l.vr()], x));
+        gap = gap.max((vs - vr + cd * d1).abs());
+        vs_max = vs_max.max(vs.abs());
+        vr_max = vr_max.max(vr.abs());
+    }
+    (gap, vs_max + vr_max)
 }
 
 /// Smallest zone indicator `min(k_N eps, p)` over the ring, computed
@@ -143,8 +167,10 @@ fn min_indicator(sys: &usm::sim::MotorSystem, y: &[f64]) -> f64 {
     best.min(h(0.5 * (a + b)))
 }
 
-/// The start-up's first topology change (full contact opens into one zone per
-/// wave) is located where the smallest indicator over the ring crosses zero:
+/// The start-up's opening (the first topology change that leaves full
+/// contact, into one zone per wave) is located where the smallest indicator
+/// over the ring crosses zero, to within the bracket and the restart state's
+/// integration error:
 /// it is >= 0 just before and <= 0 at the restart point, and the bracket is
 /// the event tolerance (1e-12 of the time). The opening is simultaneous in
 /// all waves (the n_waves-periodic state), so one change opens n_waves gaps.
@@ -163,23 +189,51 @@ fn topology_change_is_located_where_the_contact_opens() {
     let mut integ = Integrator::new(settings);
     let mut changes = Changes::default();
     let y0 = sys.initial_state();
-    integ
-        .integrate(&mut sys, 0.0, &y0, 2.6e-4, &mut changes)
+    // The run settings pause every 2,000 accepted steps (the recorder's
+    // flush); continue until the contact has opened or 1 ms has passed. The
+    // signature also changes where layer points switch between stick and
+    // slip under full contact: the opening is the first change that leaves
+    // full contact, as the integrator located it.
+    const FULL: u64 = 1 << 32;
+    let t_end = 1.0e-3;
+    let mut stats = integ
+        .integrate(&mut sys, 0.0, &y0, t_end, &mut changes)
         .unwrap();
-    assert!(!changes.0.is_empty(), "the contact never opened");
-    let (t0, t1, before, after) = &changes.0[0];
+    let opened = |c: &Changes| c.0.iter().position(|ch| ch.3 & FULL == 0);
+    while stats.paused && stats.t_final < t_end && opened(&changes).is_none() {
+        stats = integ.continue_to(&mut sys, t_end, &mut changes).unwrap();
+    }
+    let k = opened(&changes).expect("the contact opens within 1 ms");
+    let (t0, t1, sig_before, sig_after, before, after) = &changes.0[k];
+    eprintln!(
+        "opening at {t1} s (signature change {} of {})",
+        k + 1,
+        changes.0.len()
+    );
     assert!(t1 - t0 <= 1e-12 * 2.0 * t1, "bracket [{t0}, {t1}]");
-    let (zones_before, full_before) = sys.zones_at(*t0, before);
-    let (zones_after, full_after) = sys.zones_at(*t1, after);
-    assert!(full_before && zones_before.len() == 1);
-    assert!(!full_after && zones_after.len() == model.geometry.n_waves);
-    // Indicator scale: the static pressure k_N delta0; it moves by ~1e6 of
-    // it per second of the period (k_N * amplitude * Omega ~ 1e13 Pa/s), so
-    // over the bracket the crossing is pinned to < 1e-12 * scale.
+    assert_eq!(*sig_before, FULL | 1, "full contact, one zone, before");
+    assert_eq!(
+        *sig_after, model.geometry.n_waves as u64,
+        "one zone per wave after"
+    );
+    // How close to zero the fine scan's minimum must be at either end of the
+    // bracket, on its side: (1) over the bracket the indicator moves by at
+    // most k_N max|eps_dot| (t1 - t0), 1.2 x for the viscous branch's theta
+    // d(eps_dot)/dt ~ theta Omega = 0.1 of it; (2) the restart state carries
+    // the integrator's error, rtol of the surface velocities, which enters
+    // eps_dot (their difference) unreduced and is amplified by the viscous
+    // branch: k_N theta rtol (max|v_s| + max|v_r|) (0.6 Pa here). Measured:
+    // the velocities at the two ends of the bracket differ by 1.7e-10 m/s
+    // (1e-9 of them) and the minimum by 5e-3 Pa.
     let scale = sys.layer.normal_stiffness_n_m3 * sys.layer.precompression_m;
+    let (kn, theta) = (sys.layer.normal_stiffness_n_m3, sys.layer.relaxation_time_s);
+    let (gap_rate, surface_speed) = surface_rates(&sys, after);
+    let drift = 1.2 * kn * gap_rate * (t1 - t0)
+        + kn * theta * sc.simulation.relative_tolerance * surface_speed;
     let (hb, ha) = (min_indicator(&sys, before), min_indicator(&sys, after));
-    assert!(hb >= -1e-9 * scale, "before: {hb} Pa");
-    assert!(ha <= 1e-9 * scale, "after: {ha} Pa");
+    eprintln!("indicator before {hb:.3e} Pa, after {ha:.3e} Pa, bracket drift {drift:.3e} Pa");
+    assert!(hb >= -drift, "before: {hb} Pa");
+    assert!(ha <= drift, "after: {ha} Pa");
     assert!(
         hb.abs().max(ha.abs()) < 1e-6 * scale,
         "{hb} {ha} vs {scale}"

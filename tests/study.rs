@@ -512,3 +512,202 @@ fn steady_speed_point_matches_the_torque_point() {
     assert!(num(p, "largest_growth_rate_per_s").is_finite());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A 2-speed cycle (300 rpm down, 100 rpm, 300 rpm up) of 0.2 ms settling
+/// and 0.1 ms averaging per point, from usr60-operation's start (still at
+/// 43.5 kHz: its frequency sweep starts at 0.3 ms).
+fn cycle_body(s2: f64) -> String {
+    format!(
+        "engine = \"transient\"\nprotocol = \"speed_cycle\"\nsettle_s = 2e-4\naverage_s = 1e-4\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [300.0, {s2:?}]\n"
+    )
+}
+
+fn rotor_states(mcap: &Path) -> Vec<(u64, Value)> {
+    usm::record::read_messages_as::<Value>(mcap, "/rotor/state").unwrap()
+}
+
+#[test]
+fn speed_cycle_warm_starts_each_point_from_the_previous_end() {
+    let dir = tmp("cycle");
+    let file = study(&dir, "c.toml", &cycle_body(100.0));
+    let out = dir.join("out");
+    let t0 = std::time::Instant::now();
+    let (code, stdout, err) = usm(&[
+        "study",
+        &file,
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    eprintln!(
+        "3-point speed cycle (0.9 ms of motor time): {:.2} s",
+        t0.elapsed().as_secs_f64()
+    );
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(
+        stdout.contains("speed_cycle: the 3 points run one after another")
+            && stdout.contains("--jobs 2 is not used"),
+        "{stdout}"
+    );
+    let s = summary(&out);
+    assert_eq!(s["protocol"], "speed_cycle");
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    let want = [(300.0, "down"), (100.0, "down"), (300.0, "up")];
+    // Each point runs 0.3 ms after the previous one's end.
+    for (k, (p, (speed, path))) in points.iter().zip(want).enumerate() {
+        assert_eq!(p["index"].as_u64(), Some(k as u64));
+        assert_eq!(p["path"], path, "{p}");
+        assert_eq!(p["inputs"][0][1].as_f64(), Some(speed));
+        assert_eq!(p["status"], "ok", "{p}");
+        // The prescribed speed is constant in the window (the ramp takes the
+        // first quarter of settle_s): its mean is the speed to rounding.
+        assert!(
+            (num(p, "speed_rpm") - speed).abs() < 1e-9 * speed,
+            "{} vs {speed}",
+            num(p, "speed_rpm")
+        );
+        assert!(num(p, "speed_std_rpm") < 1e-9 * speed, "{p}");
+        let end = 3e-4 * (k + 1) as f64;
+        assert!((num(p, "window_to_s") - end).abs() < 1e-15, "{p}");
+        assert!(
+            (num(p, "window_from_s") - (end - 1e-4)).abs() < 1e-15,
+            "{p}"
+        );
+        assert!(num(p, "operating_amplitude_m") > 0.0);
+        assert!(num(p, "current_amplitude_a") > 0.0);
+        // (the input power may be negative: a rotor driven faster than the
+        // wave feeds power back)
+        assert!(num(p, "input_power_w").is_finite());
+        assert!(num(p, "reactive_power_var").is_finite());
+        assert!(p["beating_verdict"].is_string(), "{p}");
+        assert!(num(p, "beating_depth") >= 0.0);
+        assert!(p["growing_harmonics"].is_u64(), "{p}");
+    }
+    let key = |k: usize| points[k]["key"].as_str().unwrap().to_string();
+    let mcap = |k: usize| out.join("points").join(format!("{}.mcap", key(k)));
+    // The up point starts where the 100 rpm point ended: the checkpoint it
+    // stored is the last of point 1's file, to the bit, and its first rotor
+    // sample is point 1's last (time, angle and the speed of 100 rpm, not
+    // the 300 rpm of its own prescription or of the base's start).
+    let ends: Vec<(u64, usm::sim::run::Checkpoint)> =
+        usm::record::read_messages_as(mcap(1), "/checkpoint").unwrap();
+    let warm: usm::sim::run::Checkpoint =
+        serde_json::from_slice(&usm::record::read_attachment(mcap(2), "warm_start.json").unwrap())
+            .unwrap();
+    assert_eq!(&warm, &ends.last().unwrap().1);
+    assert!((warm.t_s - 6e-4).abs() < 1e-15, "{}", warm.t_s);
+    let before = rotor_states(&mcap(1));
+    let after = rotor_states(&mcap(2));
+    let (t_last, last) = before.last().unwrap();
+    let (t_first, first) = &after[0];
+    // The restart state is the up file's first sample, at point 1's end
+    // (point 1's last sample is the last of its sampling grid, before that).
+    assert_eq!(*t_first, (warm.t_s * 1e9).round() as u64);
+    assert!(
+        t_first >= t_last && t_first - t_last < 1_000,
+        "{t_first} {t_last}"
+    );
+    let v = num(first, "speed_rpm");
+    assert!((v - 100.0).abs() < 1e-9 * 100.0, "first up speed {v}");
+    // The angle goes on from point 1's at 100 rpm = 600 deg/s; the log
+    // times are whole nanoseconds, so dt is known to 1 ns, 6e-7 deg (a
+    // restart at the base's state would be at angle 0, 0.75 deg away).
+    let dt = (t_first - t_last) as f64 * 1e-9;
+    let angle = num(last, "angle_deg") + 600.0 * dt;
+    assert!(
+        (num(first, "angle_deg") - angle).abs() < 1e-6,
+        "{} vs {angle}",
+        num(first, "angle_deg")
+    );
+    // Point 1 itself starts at 300 rpm (point 0's end) and ramps to 100.
+    let (_, first1) = &rotor_states(&mcap(1))[0];
+    assert!((num(first1, "speed_rpm") - 300.0).abs() < 1e-9 * 300.0);
+    // The hysteresis: one speed on both paths.
+    let h = &s["hysteresis"];
+    let pairs = h["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 1, "{h}");
+    let d = num(&pairs[0], "torque_up_nm") - num(&pairs[0], "torque_down_nm");
+    assert_eq!(num(&pairs[0], "difference_nm"), d);
+    assert_eq!(
+        num(&pairs[0], "torque_down_nm"),
+        num(&points[0], "torque_nm")
+    );
+    assert_eq!(num(&pairs[0], "torque_up_nm"), num(&points[2], "torque_nm"));
+    assert_eq!(num(h, "largest_abs_difference_nm"), d.abs());
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(csv.starts_with("index,key,path,speed_rpm,status,"), "{csv}");
+    assert!(csv.contains("# hysteresis: speed_rpm,"), "{csv}");
+    for ext in ["svg", "png"] {
+        assert!(out
+            .join(format!("plots/torque_nm-vs-speed_rpm.{ext}"))
+            .is_file());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn speed_cycle_resumes_point_by_point_along_the_cycle() {
+    let dir = tmp("cycle-resume");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let file = study(&dir, "c.toml", &cycle_body(100.0));
+    let (code, first, err) = usm(&["study", &file, "--out", o]);
+    assert_eq!(code, 0, "{first}{err}");
+    assert_eq!(first.matches(" ran: ").count(), 3, "{first}");
+    let summary1 = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    // The same study again: nothing runs, the same summary.
+    let (code, again, err) = usm(&["study", &file, "--out", o]);
+    assert_eq!(code, 0, "{again}{err}");
+    assert_eq!(again.matches(" cached: ").count(), 3, "{again}");
+    assert_eq!(again.matches(" ran: ").count(), 0, "{again}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.json")).unwrap(),
+        summary1
+    );
+    // The second speed changed: point 0 is kept, 1 and 2 run again; point 2
+    // (300 rpm up) has the same speed as before but starts from another state.
+    let file2 = study(&dir, "c2.toml", &cycle_body(150.0));
+    let (code, third, err) = usm(&["study", &file2, "--out", o]);
+    assert_eq!(code, 0, "{third}{err}");
+    assert!(third.contains("speed_rpm=300 down cached"), "{third}");
+    assert!(third.contains("speed_rpm=150 down ran"), "{third}");
+    assert!(third.contains("speed_rpm=300 up ran"), "{third}");
+    assert_eq!(third.matches(" ran: ").count(), 2, "{third}");
+    let s1: Value = serde_json::from_str(&summary1).unwrap();
+    let s2 = summary(&out);
+    assert_eq!(s2["points"][0], s1["points"][0]);
+    assert_ne!(s2["points"][2]["key"], s1["points"][2]["key"]);
+    assert!((num(&s2["points"][1], "speed_rpm") - 150.0).abs() < 1e-9 * 150.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_speed_cycle_inputs_name_the_key() {
+    let dir = tmp("cycle-errors");
+    let speeds = "[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [300.0, 100.0]\n";
+    let cases: Vec<(String, &str)> = vec![
+        (
+            format!("engine = \"steady\"\nprotocol = \"speed_cycle\"\n{speeds}"),
+            "protocol = \"speed_cycle\": must be used with engine = \"transient\" (engine = \"steady\"",
+        ),
+        (
+            "engine = \"transient\"\nprotocol = \"speed_cycle\"\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n".into(),
+            "protocol = \"speed_cycle\": must be used with exactly one [[sweep]], of speed_rpm (swept: [voltage_v])",
+        ),
+        (
+            format!("engine = \"transient\"\nprotocol = \"speed_cycle\"\nsettle_s = -1e-3\n{speeds}"),
+            "settle_s = -0.001: must be a finite time > 0 (s)",
+        ),
+    ];
+    for (k, (body, needle)) in cases.iter().enumerate() {
+        let file = study(&dir, &format!("bad{k}.toml"), body);
+        let (code, stdout, err) = usm(&["study", &file, "--out", dir.join("o").to_str().unwrap()]);
+        assert_eq!(code, 2, "{body}: {stdout}{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{body}: {err}");
+        assert!(err.contains(needle), "{body}: {err}\nwanted {needle}");
+        assert!(err.contains(&format!("bad{k}.toml")), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -55,11 +55,16 @@ fn runtime(e: impl std::fmt::Display) -> CliError {
 }
 
 fn inputs_text(p: &StudyPoint) -> String {
-    p.inputs
+    let mut s = p
+        .inputs
         .iter()
         .map(|(n, v)| format!("{n}={v}"))
         .collect::<Vec<_>>()
-        .join(" ")
+        .join(" ");
+    if let Some(path) = &p.path {
+        s += &format!(" {path}");
+    }
+    s
 }
 
 fn result_text(r: &PointResult) -> String {
@@ -76,6 +81,15 @@ fn result_text(r: &PointResult) -> String {
     if let (Some(st), Some(g)) = (r.stable, r.largest_growth_rate_per_s) {
         s += &format!(", {} ({g:.0} 1/s)", if st { "stable" } else { "UNSTABLE" });
     }
+    if let (Some(v), Some(d)) = (&r.beating_verdict, r.beating_depth) {
+        s += &format!(", beating {v} (depth {d:.3})");
+    }
+    if let Some(g) = r.growing_harmonics.filter(|&g| g > 0) {
+        s += &format!(", {g} growing harmonics");
+    }
+    if let (Some(src), Some(f)) = (&r.squeal_source, r.squeal_hz) {
+        s += &format!(", squeal {src} {f:.0} Hz");
+    }
     s
 }
 
@@ -89,6 +103,13 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
                 .unwrap_or_else(|| "study".into()),
         )
     });
+    if study.protocol == Protocol::SpeedCycle && (args.slurm.is_some() || args.bench) {
+        return Err(CliError::Input(format!(
+            "{}: protocol = \"speed_cycle\" with {}: must be run without it (each point warm-starts from the previous one's end, so the points run one after another)",
+            args.file.display(),
+            if args.bench { "--bench" } else { "--slurm" }
+        )));
+    }
     if let Some(dir) = &args.slurm {
         return slurm(&args, &study, &out, dir);
     }
@@ -177,32 +198,80 @@ fn run_all(
     );
     let t0 = std::time::Instant::now();
     let cpu0 = cpu_time_s();
-    let results: Vec<Result<PointFile, CliError>> = pool.install(|| {
-        study
-            .points
-            .par_iter()
-            .map(|p| {
-                let r = point(study, p, out);
-                bar.inc(1);
-                // suspend, not println: the line must show with the bar hidden too.
-                bar.suspend(|| match &r {
-                    Ok((f, cached)) => println!(
-                        "point {}/{n} [{}] {} {}: {} ({:.2} s)",
-                        p.index,
-                        p.key,
-                        inputs_text(p),
-                        if *cached { "cached" } else { "ran" },
-                        result_text(&f.result),
-                        f.wall_s
-                    ),
-                    Err(CliError::Input(e) | CliError::Runtime(e)) => {
-                        println!("point {}/{n} [{}] error: {e}", p.index, p.key)
-                    }
-                });
-                r.map(|(f, _)| f)
-            })
-            .collect()
-    });
+    let report = |p: &StudyPoint, r: &Result<(PointFile, bool), CliError>| {
+        bar.inc(1);
+        // suspend, not println: the line must show with the bar hidden too.
+        bar.suspend(|| match r {
+            Ok((f, cached)) => println!(
+                "point {}/{n} [{}] {} {}: {} ({:.2} s)",
+                p.index,
+                p.key,
+                inputs_text(p),
+                if *cached { "cached" } else { "ran" },
+                result_text(&f.result),
+                f.wall_s
+            ),
+            Err(CliError::Input(e) | CliError::Runtime(e)) => {
+                println!("point {}/{n} [{}] error: {e}", p.index, p.key)
+            }
+        });
+    };
+    let results: Vec<Result<PointFile, CliError>> = if study.protocol == Protocol::SpeedCycle {
+        bar.suspend(|| {
+            println!(
+                "speed_cycle: the {n} points run one after another, each warm-started from the previous one's end (--jobs {jobs} is not used for them)"
+            )
+        });
+        let mut results: Vec<Result<PointFile, CliError>> = Vec::with_capacity(n);
+        for p in &study.points {
+            let before_failed = p.warm_from.and_then(|k| match &results[k] {
+                Ok(f) if f.result.status == "ok" => None,
+                _ => Some(k),
+            });
+            let r = match before_failed {
+                // Not run and not stored: its start is missing, not its result.
+                Some(k) => Ok((
+                    PointFile {
+                        usm_version: env!("CARGO_PKG_VERSION").into(),
+                        engine: study.engine,
+                        wall_s: 0.0,
+                        result: PointResult::failed(
+                            p,
+                            format!("not run: it warm-starts from point {k}, which failed"),
+                        ),
+                        scenario_toml: p.toml.clone(),
+                    },
+                    false,
+                )),
+                None => point(study, p, out),
+            };
+            report(p, &r);
+            // A point that cannot start is a failed row; the cycle stops there.
+            results.push(Ok(match r {
+                Ok((f, _)) => f,
+                Err(CliError::Input(e) | CliError::Runtime(e)) => PointFile {
+                    usm_version: env!("CARGO_PKG_VERSION").into(),
+                    engine: study.engine,
+                    wall_s: 0.0,
+                    result: PointResult::failed(p, e),
+                    scenario_toml: p.toml.clone(),
+                },
+            }));
+        }
+        results
+    } else {
+        pool.install(|| {
+            study
+                .points
+                .par_iter()
+                .map(|p| {
+                    let r = point(study, p, out);
+                    report(p, &r);
+                    r.map(|(f, _)| f)
+                })
+                .collect()
+        })
+    };
     bar.finish_and_clear();
     let mut files = Vec::new();
     for r in results {
@@ -373,9 +442,21 @@ fn write_summary(
         protocol: study.protocol,
         base: study.base_label.clone(),
         usm_version: env!("CARGO_PKG_VERSION").into(),
+        hysteresis: crate::study::hysteresis(study, &rows),
         points: rows,
         missing,
     };
+    if let Some(h) = &summary.hysteresis {
+        for p in &h.pairs {
+            println!(
+                "hysteresis at {} rpm: torque down {:.5} N m, up {:.5} N m, up - down {:+.5} N m",
+                p.speed_rpm, p.torque_down_nm, p.torque_up_nm, p.difference_nm
+            );
+        }
+        if let (Some(d), Some(v)) = (h.largest_abs_difference_nm, h.largest_at_speed_rpm) {
+            println!("largest |torque(up) - torque(down)|: {d:.5} N m at {v} rpm");
+        }
+    }
     let json = out.join("summary.json");
     std::fs::write(
         &json,
@@ -504,6 +585,9 @@ fn parameter_label(p: &str) -> String {
 fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
+    if study.protocol == Protocol::SpeedCycle {
+        return plot_cycle(study, rows, dir);
+    }
     let primary = match study.protocol {
         Protocol::SpeedTorque => study
             .sweeps
@@ -513,7 +597,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
             .sweeps
             .iter()
             .position(|s| s.parameter == "frequency_hz"),
-        Protocol::Points => None,
+        Protocol::Points | Protocol::SpeedCycle => None,
     }
     .unwrap_or(0);
     let pname = study.sweeps[primary].parameter.clone();
@@ -534,7 +618,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
                 r.current_amplitude_a
             }),
         ],
-        Protocol::Points => vec![
+        Protocol::Points | Protocol::SpeedCycle => vec![
             ("speed_rpm", "speed [rpm]", |r| r.speed_rpm),
             ("torque_nm", "torque [N m]", |r| r.torque_nm),
         ],
@@ -627,4 +711,122 @@ where
     }
     let legend = series.iter().any(|(l, _)| !l.is_empty());
     super::plot::finish_chart(&mut chart, &root, legend)
+}
+
+/// One path of the speed cycle: (speed, value, std) in the cycle's order.
+type CyclePath = (String, Vec<(f64, f64, Option<f64>)>);
+
+/// speed_cycle's figures: torque (with its std as error bars), operating
+/// amplitude and efficiency against the measured speed, the down path and
+/// the up path in two colours (the up line starts at the lowest point).
+fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
+    type Value = fn(&PointResult) -> Option<(f64, Option<f64>)>;
+    let ys: Vec<(&str, &str, Value)> = vec![
+        ("torque_nm", "torque [N m] (bars: std in the window)", |r| {
+            r.torque_nm.map(|t| (t, r.torque_std_nm))
+        }),
+        ("operating_amplitude", "operating amplitude [um]", |r| {
+            r.operating_amplitude_m.map(|a| (a * 1e6, None))
+        }),
+        ("efficiency", "efficiency [%]", |r| {
+            r.efficiency.map(|e| (100.0 * e, None))
+        }),
+    ];
+    let ok: Vec<&PointResult> = rows.iter().filter(|r| r.status == "ok").collect();
+    let mut written = 0;
+    for (stem, y_label, f) in ys {
+        let along = |path: &str| -> Vec<(f64, f64, Option<f64>)> {
+            ok.iter()
+                .filter(|r| r.path.as_deref() == Some(path))
+                .filter_map(|r| {
+                    let (y, e) = f(r)?;
+                    Some((r.speed_rpm?, y, e))
+                })
+                .filter(|(x, y, _)| x.is_finite() && y.is_finite())
+                .collect()
+        };
+        let down = along("down");
+        let mut up = along("up");
+        if !up.is_empty() {
+            if let Some(&last) = down.last() {
+                up.insert(0, last);
+            }
+        }
+        let series: Vec<CyclePath> = [("down".to_string(), down), ("up".to_string(), up)]
+            .into_iter()
+            .filter(|(_, p)| !p.is_empty())
+            .collect();
+        if series.is_empty() {
+            continue;
+        }
+        let title = format!("{}: {stem} against speed, down and up", study.name);
+        for ext in ["svg", "png"] {
+            let path = dir.join(format!("{stem}-vs-speed_rpm.{ext}"));
+            let r = if ext == "svg" {
+                draw_cycle(
+                    SVGBackend::new(&path, (900, 480)).into_drawing_area(),
+                    &title,
+                    y_label,
+                    &series,
+                )
+            } else {
+                draw_cycle(
+                    BitMapBackend::new(&path, (900, 480)).into_drawing_area(),
+                    &title,
+                    y_label,
+                    &series,
+                )
+            };
+            r.map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", path.display())))?;
+            written += 1;
+        }
+    }
+    Ok(written)
+}
+
+fn draw_cycle<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    y_label: &str,
+    series: &[CyclePath],
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let all = series.iter().flat_map(|(_, p)| {
+        p.iter().flat_map(|&(x, y, e)| {
+            let e = e.unwrap_or(0.0);
+            [(x, y - e), (x, y + e)]
+        })
+    });
+    let mut chart = super::plot::chart_frame(
+        &root,
+        title,
+        &parameter_label("speed_rpm"),
+        y_label,
+        all,
+        0.05,
+    )?;
+    for (label, pts) in series {
+        let color = if label == "down" { BLUE } else { RED }.to_rgba();
+        chart.draw_series(LineSeries::new(
+            pts.iter().map(|&(x, y, _)| (x, y)),
+            color.stroke_width(2),
+        ))?;
+        chart.draw_series(
+            pts.iter()
+                .filter_map(|&(x, y, e)| e.map(|e| (x, y, e)))
+                .map(|(x, y, e)| {
+                    PathElement::new(vec![(x, y - e), (x, y + e)], color.stroke_width(1))
+                }),
+        )?;
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|&(x, y, _)| Circle::new((x, y), 4, color.filled())),
+            )?
+            .label(label.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 4, color.filled()));
+    }
+    super::plot::finish_chart(&mut chart, &root, true)
 }

@@ -80,6 +80,37 @@ pub enum Protocol {
     Points,
     SpeedTorque,
     Resonance,
+    /// Transient, speed mode: the swept speeds down then back up, each point
+    /// warm-started from the previous one's end (docs/study.md).
+    SpeedCycle,
+}
+
+impl Protocol {
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Points => "points",
+            Protocol::SpeedTorque => "speed_torque",
+            Protocol::Resonance => "resonance",
+            Protocol::SpeedCycle => "speed_cycle",
+        }
+    }
+}
+
+/// Defaults of the speed cycle's times (s).
+pub const DEFAULT_SETTLE_S: f64 = 2e-3;
+pub const DEFAULT_AVERAGE_S: f64 = 1e-3;
+
+/// The speed cycle's times: every point runs `settle_s + average_s` (the
+/// first `start_s + average_s`, from the base's own start) and its row is
+/// the analysis of the last `average_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Cycle {
+    pub settle_s: f64,
+    pub average_s: f64,
+    pub start_s: f64,
+    /// The prescribed speed ramps from the previous point's over this long
+    /// at the start of a point (a quarter of `settle_s`).
+    pub ramp_s: f64,
 }
 
 /// `[[sweep]]`: `values = [...]` or `from`, `to`, `points`.
@@ -111,6 +142,12 @@ struct StudyFile {
     set: std::collections::BTreeMap<String, f64>,
     #[serde(default)]
     sweep: Vec<SweepSpec>,
+    /// speed_cycle: settling time of each point (s).
+    settle_s: Option<f64>,
+    /// speed_cycle: averaging window at the end of each point (s).
+    average_s: Option<f64>,
+    /// speed_cycle: settling time of the first point, from the base's start (s).
+    start_s: Option<f64>,
 }
 
 fn default_protocol() -> Protocol {
@@ -133,8 +170,17 @@ pub struct StudyPoint {
     pub scenario: Scenario,
     /// The resolved scenario as TOML (what the key hashes).
     pub toml: String,
-    /// FNV-1a 64 of `toml` and the usm version, 16 hex digits.
+    /// FNV-1a 64 of `toml` and the usm version, 16 hex digits (speed
+    /// cycle: and the predecessor's key).
     pub key: String,
+    /// speed_cycle: "down" or "up".
+    pub path: Option<String>,
+    /// speed_cycle: the point this one warm-starts from (its index).
+    pub warm_from: Option<usize>,
+    /// speed_cycle: the motor time the point starts at and the averaging
+    /// window `[from, to]` (s).
+    pub start_s: Option<f64>,
+    pub window: Option<(f64, f64)>,
 }
 
 /// A study: the file, its base and every point.
@@ -149,6 +195,8 @@ pub struct Study {
     pub base_label: String,
     pub sweeps: Vec<Sweep>,
     pub points: Vec<StudyPoint>,
+    /// speed_cycle's times.
+    pub cycle: Option<Cycle>,
 }
 
 /// FNV-1a, 64 bit: stable across platforms and versions of Rust.
@@ -163,7 +211,20 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 
 /// The key of a point: its resolved scenario and this usm version.
 pub fn point_key(toml: &str) -> String {
-    let mut text = toml.to_string();
+    key_of(toml.to_string())
+}
+
+/// The key of a speed-cycle point: its resolved scenario, the key of the
+/// point it warm-starts from (none for the first) and this usm version, so
+/// a changed earlier point makes every later one new.
+pub fn cycle_point_key(toml: &str, predecessor: Option<&str>) -> String {
+    key_of(format!(
+        "{toml}\nspeed_cycle after {}",
+        predecessor.unwrap_or("the base's start")
+    ))
+}
+
+fn key_of(mut text: String) -> String {
     text.push_str("\nusm ");
     text.push_str(env!("CARGO_PKG_VERSION"));
     format!("{:016x}", fnv1a64(text.as_bytes()))
@@ -311,6 +372,159 @@ fn sweep_values(k: usize, s: &SweepSpec) -> Result<Vec<f64>, ScenarioError> {
     Ok(values)
 }
 
+/// speed_cycle's checks and times; `None` for the other protocols (which
+/// must not give the cycle's keys).
+fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, ScenarioError> {
+    let keys = [
+        ("settle_s", spec.settle_s),
+        ("average_s", spec.average_s),
+        ("start_s", spec.start_s),
+    ];
+    if spec.protocol != Protocol::SpeedCycle {
+        if let Some((k, Some(v))) = keys.iter().find(|(_, v)| v.is_some()) {
+            return Err(ScenarioError::field(
+                k,
+                v,
+                &format!(
+                    "given only with protocol = \"speed_cycle\" (protocol = \"{}\")",
+                    spec.protocol.name()
+                ),
+            ));
+        }
+        return Ok(None);
+    }
+    if spec.engine != Engine::Transient {
+        return Err(ScenarioError::field(
+            "protocol",
+            "\"speed_cycle\"",
+            &format!(
+                "used with engine = \"transient\" (engine = \"{}\": the cycle's points warm-start from each other)",
+                spec.engine.name()
+            ),
+        ));
+    }
+    if sweeps.len() != 1 || sweeps[0].parameter != "speed_rpm" {
+        let given: Vec<&str> = sweeps.iter().map(|s| s.parameter.as_str()).collect();
+        return Err(ScenarioError::field(
+            "protocol",
+            "\"speed_cycle\"",
+            &format!(
+                "used with exactly one [[sweep]], of speed_rpm (swept: [{}])",
+                given.join(", ")
+            ),
+        ));
+    }
+    let v = &sweeps[0].values;
+    if let Some(i) = (1..v.len()).find(|&i| v[i] >= v[i - 1]) {
+        return Err(ScenarioError::field(
+            &format!("sweep[0].values[{i}]"),
+            v[i],
+            &format!(
+                "below the value before it ({}): speed_cycle's speeds are given from high to low",
+                v[i - 1]
+            ),
+        ));
+    }
+    if spec.set.contains_key("duration_s") {
+        return Err(ScenarioError::field(
+            "set.duration_s",
+            spec.set["duration_s"],
+            "not set with protocol = \"speed_cycle\" (a point runs settle_s + average_s)",
+        ));
+    }
+    for (k, v) in keys {
+        if let Some(x) = v {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(ScenarioError::field(k, x, "a finite time > 0 (s)"));
+            }
+        }
+    }
+    let settle_s = spec.settle_s.unwrap_or(DEFAULT_SETTLE_S);
+    Ok(Some(Cycle {
+        settle_s,
+        average_s: spec.average_s.unwrap_or(DEFAULT_AVERAGE_S),
+        start_s: spec.start_s.unwrap_or(settle_s),
+        ramp_s: 0.25 * settle_s,
+    }))
+}
+
+/// The speed cycle's points: `speeds` (high to low) down, then back up
+/// without repeating the lowest. The first point is the base switched to
+/// speed mode at the first speed, from the base's own start; every later
+/// point continues the previous one's run (its motor time and state), the
+/// prescribed speed ramping from the previous speed to its own over
+/// `ramp_s`.
+fn cycle_points(
+    fixed: &Scenario,
+    speeds: &[f64],
+    c: &Cycle,
+) -> Result<Vec<StudyPoint>, ScenarioError> {
+    let n = speeds.len();
+    let order: Vec<(f64, &str)> = speeds
+        .iter()
+        .map(|&v| (v, "down"))
+        .chain(speeds[..n - 1].iter().rev().map(|&v| (v, "up")))
+        .collect();
+    let mut points: Vec<StudyPoint> = Vec::with_capacity(order.len());
+    let mut t0 = 0.0;
+    for (index, &(speed, path)) in order.iter().enumerate() {
+        let mut sc = fixed.clone();
+        apply(&mut sc, "speed_rpm", speed).expect("a parameter");
+        let duration = if index == 0 {
+            c.start_s + c.average_s
+        } else {
+            let prev = &points[index - 1];
+            t0 = prev.window.expect("a cycle point").1;
+            sc.schedule.retain(|e| e.quantity != Quantity::SpeedRpm);
+            sc.load.speed_rpm = order[index - 1].0;
+            sc.schedule.push(crate::scenario::ScheduleEntry {
+                time_s: t0,
+                quantity: Quantity::SpeedRpm,
+                value: speed,
+                ramp_s: c.ramp_s,
+            });
+            c.settle_s + c.average_s
+        };
+        sc.simulation.duration_s = duration;
+        // As the run computes its end: start plus duration.
+        let t_end = t0 + duration;
+        let window_from = t_end - c.average_s;
+        let at = format!("point {index} (speed_rpm = {speed}, {path})");
+        sc.validate()
+            .map_err(|e| ScenarioError::new(format!("{at}: {e}")))?;
+        // The window must hold whole periods (two at least) of the drive there.
+        let f = crate::sim::system::drive_from_scenario(&sc)
+            .0
+            .frequency_hz
+            .value(window_from)
+            .min(OperatingPoint::from_scenario(&sc).frequency_hz);
+        if c.average_s * f < 2.0 {
+            return Err(ScenarioError::field(
+                "average_s",
+                c.average_s,
+                &format!(
+                    "at least two excitation periods ({:e} s at {f} Hz)",
+                    2.0 / f
+                ),
+            ));
+        }
+        let toml = sc.to_toml_string();
+        let key = cycle_point_key(&toml, points.last().map(|p| p.key.as_str()));
+        points.push(StudyPoint {
+            index,
+            inputs: vec![("speed_rpm".into(), speed)],
+            scenario: sc,
+            toml,
+            key,
+            path: Some(path.into()),
+            warm_from: index.checked_sub(1),
+            start_s: Some(t0),
+            window: Some((window_from, t_end)),
+        });
+    }
+    Ok(points)
+}
+
 impl Study {
     /// Reads a study file and resolves every point.
     pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
@@ -410,6 +624,7 @@ impl Study {
             }
             _ => {}
         }
+        let cycle = cycle_times(&spec, &sweeps).map_err(|e| err(origin, e))?;
         if sweeps.is_empty() {
             return Err(err(
                 origin,
@@ -420,6 +635,26 @@ impl Study {
         for (p, v) in &spec.set {
             apply(&mut fixed, p, *v)
                 .map_err(|m| err(origin, ScenarioError::new(format!("set.{p} = {v}: {m}"))))?;
+        }
+        let name = spec.name.clone().unwrap_or_else(|| {
+            file.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "study".into())
+        });
+        if let Some(c) = cycle {
+            let points = cycle_points(&fixed, &sweeps[0].values, &c).map_err(|e| err(origin, e))?;
+            return Ok(Self {
+                file: file.to_path_buf(),
+                name,
+                description: spec.description,
+                engine: spec.engine,
+                protocol: spec.protocol,
+                stability: spec.stability,
+                base_label,
+                sweeps,
+                points,
+                cycle,
+            });
         }
         // The grid: the first sweep outermost.
         let total: usize = sweeps.iter().map(|s| s.values.len()).product();
@@ -466,13 +701,12 @@ impl Study {
                 inputs,
                 scenario: sc,
                 toml,
+                path: None,
+                warm_from: None,
+                start_s: None,
+                window: None,
             });
         }
-        let name = spec.name.clone().unwrap_or_else(|| {
-            file.file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "study".into())
-        });
         Ok(Self {
             file: file.to_path_buf(),
             name,
@@ -483,6 +717,7 @@ impl Study {
             base_label,
             sweeps,
             points,
+            cycle: None,
         })
     }
 
@@ -529,6 +764,31 @@ pub struct PointResult {
     pub largest_growth_rate_per_s: Option<f64>,
     /// Transient: start of the window the means are taken over (s).
     pub window_from_s: Option<f64>,
+    /// speed_cycle: "down" or "up" (the row's index is its place in the cycle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<String>,
+    /// speed_cycle: end of the averaging window (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_to_s: Option<f64>,
+    /// speed_cycle: reactive power of the two electrodes (var).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reactive_power_var: Option<f64>,
+    /// speed_cycle: the analysis' beating verdict and modulation depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beating_verdict: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beating_depth: Option<f64>,
+    /// speed_cycle: harmonics that grow and are not of the driven family.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub growing_harmonics: Option<usize>,
+    /// speed_cycle: the strongest squeal component, if any (source,
+    /// frequency, level re its source's main peak).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub squeal_source: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub squeal_hz: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub squeal_db: Option<f64>,
 }
 
 /// What `points/<key>.json` holds.
@@ -561,10 +821,20 @@ impl PointResult {
             stable: None,
             largest_growth_rate_per_s: None,
             window_from_s: None,
+            path: p.path.clone(),
+            window_to_s: None,
+            reactive_power_var: None,
+            beating_verdict: None,
+            beating_depth: None,
+            growing_harmonics: None,
+            squeal_source: None,
+            squeal_hz: None,
+            squeal_db: None,
         }
     }
 
-    fn failed(p: &StudyPoint, e: String) -> Self {
+    /// The row of a point that failed (or could not run) with why.
+    pub fn failed(p: &StudyPoint, e: String) -> Self {
         Self {
             status: "failed".into(),
             error: Some(e),
@@ -598,10 +868,50 @@ pub fn transient_window_from_s(sc: &Scenario) -> f64 {
     (0.8 * t).min(t - 2.0 / f).max(0.0)
 }
 
-fn transient(p: &StudyPoint, out: &Path) -> Result<PointResult, String> {
+/// The checkpoint a speed-cycle point starts from: the end of its
+/// predecessor's recording, which must be where this point starts. An error
+/// here is not a result of the point's inputs (the predecessor's file is
+/// missing or foreign), so it is not stored.
+pub fn cycle_warm_start(
+    study: &Study,
+    p: &StudyPoint,
+    out: &Path,
+) -> Result<Option<crate::sim::run::Checkpoint>, String> {
+    let Some(k) = p.warm_from else {
+        return Ok(None);
+    };
+    let prev = &study.points[k];
+    let file = point_mcap(out, prev);
+    let c = crate::sim::run::read_checkpoint(&file, None).map_err(|e| {
+        format!(
+            "point {} warm-starts from point {k}'s end: {e} (run point {k} first)",
+            p.index
+        )
+    })?;
+    let start = p.start_s.expect("a cycle point");
+    if (c.t_s - start).abs() > 1e-12 * start.abs().max(1e-9) {
+        return Err(format!(
+            "point {} warm-starts from point {k}'s end at t = {start:e} s, but {} ends at {:e} s (delete it to rerun point {k})",
+            p.index,
+            file.display(),
+            c.t_s
+        ));
+    }
+    Ok(Some(c))
+}
+
+fn transient(
+    p: &StudyPoint,
+    out: &Path,
+    warm_start: Option<crate::sim::run::Checkpoint>,
+) -> Result<PointResult, String> {
     let model = Model::build(&p.scenario).map_err(|e| e.to_string())?;
     let mut options = crate::sim::RunOptions::from_model(&model);
     options.show_progress = false;
+    if let Some(c) = &warm_start {
+        c.compatible(&model, options.layer_points)?;
+    }
+    options.warm_start = warm_start;
     let path = point_mcap(out, p);
     let summary = crate::sim::run(&model, &options, &path)?;
     if summary.status != "completed" {
@@ -612,11 +922,15 @@ fn transient(p: &StudyPoint, out: &Path) -> Result<PointResult, String> {
             path.display()
         ));
     }
-    let from = transient_window_from_s(&p.scenario);
+    let (from, to) = match p.window {
+        Some((a, b)) => (a, Some(b)),
+        None => (transient_window_from_s(&p.scenario), None),
+    };
     let report = crate::analysis::analyze(
         &path,
         &crate::analysis::AnalysisOptions {
             from_s: Some(from),
+            to_s: to,
             ..Default::default()
         },
     )?;
@@ -626,6 +940,30 @@ fn transient(p: &StudyPoint, out: &Path) -> Result<PointResult, String> {
         .iter()
         .map(|e| e.current_amplitude_a)
         .collect();
+    let mut cycle = PointResult::empty(p);
+    if p.window.is_some() {
+        let squeal = report
+            .squeal
+            .iter()
+            .max_by(|a, b| a.level_db.total_cmp(&b.level_db));
+        cycle = PointResult {
+            window_to_s: to,
+            reactive_power_var: Some(report.reactive_power_var),
+            beating_verdict: Some(report.beating.verdict.clone()),
+            beating_depth: Some(report.beating.modulation_depth),
+            growing_harmonics: Some(
+                report
+                    .harmonics
+                    .iter()
+                    .filter(|h| h.grows && !h.driven)
+                    .count(),
+            ),
+            squeal_source: squeal.map(|c| c.source.clone()),
+            squeal_hz: squeal.map(|c| c.frequency_hz),
+            squeal_db: squeal.map(|c| c.level_db),
+            ..cycle
+        };
+    }
     Ok(PointResult {
         speed_rpm: Some(report.mean_speed_rpm),
         speed_std_rpm: Some(report.speed_std_rpm),
@@ -637,7 +975,7 @@ fn transient(p: &StudyPoint, out: &Path) -> Result<PointResult, String> {
         output_power_w: Some(report.output_power_w),
         efficiency: Some(report.efficiency),
         window_from_s: Some(from),
-        ..PointResult::empty(p)
+        ..cycle
     })
 }
 
@@ -724,9 +1062,10 @@ pub fn run_point(study: &Study, p: &StudyPoint, out: &Path) -> Result<PointFile,
     let toml_path = dir.join(format!("{}.toml", p.key));
     std::fs::write(&toml_path, &p.toml)
         .map_err(|e| format!("cannot write {}: {e}", toml_path.display()))?;
+    let warm_start = cycle_warm_start(study, p, out)?;
     let t0 = std::time::Instant::now();
     let result = match study.engine {
-        Engine::Transient => transient(p, out),
+        Engine::Transient => transient(p, out, warm_start),
         Engine::Steady => steady(p, study.stability),
     }
     .unwrap_or_else(|e| PointResult::failed(p, e));
@@ -760,6 +1099,73 @@ pub struct Summary {
     pub points: Vec<PointResult>,
     /// Indices of points without a result.
     pub missing: Vec<usize>,
+    /// speed_cycle: torque(up) - torque(down) at the speeds of both paths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hysteresis: Option<Hysteresis>,
+}
+
+/// One speed visited on the way down and on the way up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HysteresisPair {
+    pub speed_rpm: f64,
+    pub down_index: usize,
+    pub up_index: usize,
+    pub torque_down_nm: f64,
+    pub torque_up_nm: f64,
+    /// torque(up) - torque(down) (N m).
+    pub difference_nm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hysteresis {
+    pub pairs: Vec<HysteresisPair>,
+    /// The largest |torque(up) - torque(down)| (N m); absent without a pair.
+    pub largest_abs_difference_nm: Option<f64>,
+    /// Its speed (rpm).
+    pub largest_at_speed_rpm: Option<f64>,
+}
+
+/// The speed cycle's hysteresis from the rows that succeeded: each down
+/// point paired with the up point of the same prescribed speed.
+pub fn hysteresis(study: &Study, rows: &[PointResult]) -> Option<Hysteresis> {
+    study.cycle?;
+    let ok = |i: usize| rows.iter().find(|r| r.index == i && r.status == "ok");
+    let mut pairs = Vec::new();
+    for down in study
+        .points
+        .iter()
+        .filter(|p| p.path.as_deref() == Some("down"))
+    {
+        let Some(up) = study
+            .points
+            .iter()
+            .find(|p| p.path.as_deref() == Some("up") && p.inputs == down.inputs)
+        else {
+            continue;
+        };
+        let (Some(d), Some(u)) = (ok(down.index), ok(up.index)) else {
+            continue;
+        };
+        let (Some(td), Some(tu)) = (d.torque_nm, u.torque_nm) else {
+            continue;
+        };
+        pairs.push(HysteresisPair {
+            speed_rpm: down.inputs[0].1,
+            down_index: down.index,
+            up_index: up.index,
+            torque_down_nm: td,
+            torque_up_nm: tu,
+            difference_nm: tu - td,
+        });
+    }
+    let largest = pairs
+        .iter()
+        .max_by(|a, b| a.difference_nm.abs().total_cmp(&b.difference_nm.abs()));
+    Some(Hysteresis {
+        largest_abs_difference_nm: largest.map(|p| p.difference_nm.abs()),
+        largest_at_speed_rpm: largest.map(|p| p.speed_rpm),
+        pairs,
+    })
 }
 
 fn opt<T: std::fmt::Display>(v: &Option<T>) -> String {
@@ -768,18 +1174,29 @@ fn opt<T: std::fmt::Display>(v: &Option<T>) -> String {
 
 /// `summary.csv`: one row per point with a result (f64 written exactly).
 pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
+    let cycle = study.cycle.is_some();
     let mut s = String::from("index,key");
+    if cycle {
+        s.push_str(",path");
+    }
     for w in &study.sweeps {
         s.push(',');
         s.push_str(&w.parameter);
     }
-    s.push_str(",status,speed_rpm,speed_std_rpm,torque_nm,torque_std_nm,operating_amplitude_m,current_amplitude_a,input_power_w,output_power_w,efficiency,stable,largest_growth_rate_per_s,error\n");
+    s.push_str(",status,speed_rpm,speed_std_rpm,torque_nm,torque_std_nm,operating_amplitude_m,current_amplitude_a,input_power_w,output_power_w,efficiency,stable,largest_growth_rate_per_s,");
+    if cycle {
+        s.push_str("reactive_power_var,beating_verdict,beating_depth,growing_harmonics,squeal_source,squeal_hz,squeal_db,window_from_s,window_to_s,");
+    }
+    s.push_str("error\n");
     for r in rows {
         s.push_str(&format!("{},{}", r.index, r.key));
+        if cycle {
+            s.push_str(&format!(",{}", opt(&r.path)));
+        }
         for (_, v) in &r.inputs {
             s.push_str(&format!(",{v}"));
         }
-        let cells = [
+        let mut cells = vec![
             r.status.clone(),
             opt(&r.speed_rpm),
             opt(&r.speed_std_rpm),
@@ -792,20 +1209,50 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
             opt(&r.efficiency),
             opt(&r.stable),
             opt(&r.largest_growth_rate_per_s),
+        ];
+        if cycle {
+            cells.extend([
+                opt(&r.reactive_power_var),
+                opt(&r.beating_verdict),
+                opt(&r.beating_depth),
+                opt(&r.growing_harmonics),
+                opt(&r.squeal_source),
+                opt(&r.squeal_hz),
+                opt(&r.squeal_db),
+                opt(&r.window_from_s),
+                opt(&r.window_to_s),
+            ]);
+        }
+        cells.push(
             r.error
                 .as_deref()
                 .map(|e| format!("\"{}\"", e.replace('"', "'")))
                 .unwrap_or_default(),
-        ];
+        );
         for c in cells {
             s.push(',');
             s.push_str(&c);
         }
         s.push('\n');
     }
+    // The hysteresis after the rows, as comment lines (`#`: readers skip them
+    // with comment='#'); summary.json holds it as `hysteresis`.
+    if let Some(h) = hysteresis(study, rows) {
+        s.push_str("# hysteresis: speed_rpm,torque_down_nm,torque_up_nm,torque_up_minus_down_nm\n");
+        for p in &h.pairs {
+            s.push_str(&format!(
+                "# {},{},{},{}\n",
+                p.speed_rpm, p.torque_down_nm, p.torque_up_nm, p.difference_nm
+            ));
+        }
+        s.push_str(&format!(
+            "# largest |torque(up) - torque(down)|: {} N m at {} rpm\n",
+            opt(&h.largest_abs_difference_nm),
+            opt(&h.largest_at_speed_rpm)
+        ));
+    }
     s
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -884,8 +884,9 @@ pub fn cycle_warm_start(
     let file = point_mcap(out, prev);
     let c = crate::sim::run::read_checkpoint(&file, None).map_err(|e| {
         format!(
-            "point {} warm-starts from point {k}'s end: {e} (run point {k} first)",
-            p.index
+            "point {} warm-starts from point {k}'s end: {e} (point {k} must have run with its recording kept; to run it again delete {})",
+            p.index,
+            point_json(out, prev).display()
         )
     })?;
     let start = p.start_s.expect("a cycle point");

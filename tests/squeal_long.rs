@@ -95,5 +95,13 @@ fn a_drive_within_100_hz_of_the_loaded_resonance_squeals() {
         .iter()
         .find(|h| h.body == "stator" && h.harmonic == mode.stator_part.harmonic)
         .expect("the Floquet mode's stator harmonic grows in the transient");
-    assert!(h.growth_rate_1_s.unwrap() > 0.0);
+    // And at the Floquet rate, to the 2 % of the operating-point cross-check
+    // (steady_transient; measured here 1.2 %: 6640 against 6723 1/s).
+    let rate = h.growth_rate_1_s.unwrap();
+    assert!(rate > 0.0);
+    assert!(
+        rel(rate, mode.growth_rate_per_s) < 0.02,
+        "{rate} vs {}",
+        mode.growth_rate_per_s
+    );
 }

@@ -24,7 +24,9 @@ if ! command -v sbatch >/dev/null 2>&1; then
   DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends slurm-wlm munge >/dev/null
 fi
 
-NODE=$(hostname -s)
+# The node name Slurm expects is the short host name (the kernel's, when the
+# hostname tool is missing on a minimal image).
+NODE=$(hostname -s 2>/dev/null || cut -d. -f1 /proc/sys/kernel/hostname)
 STATE=/var/spool/slurm-usm-ci # ctld/ (state), d/ (slurmd spool), log/
 LOG=$STATE/log
 CONF=/etc/slurm/slurm.conf

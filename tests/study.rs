@@ -22,6 +22,21 @@ fn usm(args: &[&str]) -> (i32, String, String) {
     )
 }
 
+/// `usm study FILE --jobs J --out OUT`, its wall time printed under `label`.
+fn study_timed(label: &str, file: &str, jobs: &str, out: &Path) -> (i32, String, String) {
+    let t0 = std::time::Instant::now();
+    let r = usm(&[
+        "study",
+        file,
+        "--jobs",
+        jobs,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    eprintln!("{label}: {:.2} s", t0.elapsed().as_secs_f64());
+    r
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("usm-study-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -73,18 +88,8 @@ fn transient_study_equals_runs_one_by_one() {
     let dir = tmp("transient");
     let file = study(&dir, "t.toml", TRANSIENT);
     let out = dir.join("out");
-    let t0 = std::time::Instant::now();
-    let (code, stdout, err) = usm(&[
-        "study",
-        &file,
-        "--jobs",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let wall = t0.elapsed().as_secs_f64();
+    let (code, stdout, err) = study_timed("2-point transient study, --jobs 2", &file, "2", &out);
     assert_eq!(code, 0, "{stdout}{err}");
-    eprintln!("2-point transient study, --jobs 2: {wall:.2} s");
     let s = summary(&out);
     let points = s["points"].as_array().unwrap();
     assert_eq!(points.len(), 2);
@@ -148,19 +153,7 @@ fn transient_study_equals_runs_one_by_one() {
     assert!(num(&points[1], "operating_amplitude_m") > num(&points[0], "operating_amplitude_m"));
     // One job: the same numbers.
     let out1 = dir.join("out1");
-    let t0 = std::time::Instant::now();
-    let (code, stdout, err) = usm(&[
-        "study",
-        &file,
-        "--jobs",
-        "1",
-        "--out",
-        out1.to_str().unwrap(),
-    ]);
-    eprintln!(
-        "2-point transient study, --jobs 1: {:.2} s",
-        t0.elapsed().as_secs_f64()
-    );
+    let (code, stdout, err) = study_timed("2-point transient study, --jobs 1", &file, "1", &out1);
     assert_eq!(code, 0, "{stdout}{err}");
     assert_eq!(summary(&out1)["points"], s["points"]);
     let _ = std::fs::remove_dir_all(&dir);
@@ -531,18 +524,11 @@ fn speed_cycle_warm_starts_each_point_from_the_previous_end() {
     let dir = tmp("cycle");
     let file = study(&dir, "c.toml", &cycle_body(100.0));
     let out = dir.join("out");
-    let t0 = std::time::Instant::now();
-    let (code, stdout, err) = usm(&[
-        "study",
+    let (code, stdout, err) = study_timed(
+        "3-point speed cycle (0.9 ms of motor time)",
         &file,
-        "--jobs",
         "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    eprintln!(
-        "3-point speed cycle (0.9 ms of motor time): {:.2} s",
-        t0.elapsed().as_secs_f64()
+        &out,
     );
     assert_eq!(code, 0, "{stdout}{err}");
     assert!(

@@ -45,11 +45,12 @@ fn resonance_and_antiresonance_are_the_short_and_open_circuit_modes() {
         y.antiresonance_hz
     );
     assert!((fr - model.operating_mode_hz()).abs() < 1e-6 * fr);
-    // Other modes add only a static part: at resonance |Y| = f^2 / d.
+    // Other modes add only a static part: at resonance |Y| = f^2 / d, for
+    // the model length; the summary reports the full ring (/ ring_fraction).
     let j = FourierBasis::sin_index(model.geometry.n_waves);
     let f = model.piezo.forcing_a[j];
     let d = model.stator_matrices.damping[(j, j)];
-    let peak = f * f / d;
+    let peak = f * f / d / model.geometry.ring_fraction;
     assert!(
         (y.resonance_admittance_s - peak).abs() < 1e-4 * peak,
         "{} vs {peak}",

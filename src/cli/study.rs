@@ -103,10 +103,11 @@ pub(super) fn run(args: StudyArgs) -> Result<(), CliError> {
                 .unwrap_or_else(|| "study".into()),
         )
     });
-    if study.protocol == Protocol::SpeedCycle && (args.slurm.is_some() || args.bench) {
+    if study.cycle.is_some() && (args.slurm.is_some() || args.bench) {
         return Err(CliError::Input(format!(
-            "{}: protocol = \"speed_cycle\" with {}: must be run without it (each point warm-starts from the previous one's end, so the points run one after another)",
+            "{}: protocol = \"{}\" with {}: must be run without it (each point warm-starts from the previous one's end, so the points run one after another)",
             args.file.display(),
+            study.protocol.name(),
             if args.bench { "--bench" } else { "--slurm" }
         )));
     }
@@ -216,10 +217,11 @@ fn run_all(
             }
         });
     };
-    let results: Vec<Result<PointFile, CliError>> = if study.protocol == Protocol::SpeedCycle {
+    let results: Vec<Result<PointFile, CliError>> = if study.cycle.is_some() {
         bar.suspend(|| {
             println!(
-                "speed_cycle: the {n} points run one after another, each warm-started from the previous one's end (--jobs {jobs} is not used for them)"
+                "{}: the {n} points run one after another, each warm-started from the previous one's end (--jobs {jobs} is not used for them)",
+                study.protocol.name()
             )
         });
         let mut results: Vec<Result<PointFile, CliError>> = Vec::with_capacity(n);
@@ -443,6 +445,7 @@ fn write_summary(
         base: study.base_label.clone(),
         usm_version: env!("CARGO_PKG_VERSION").into(),
         hysteresis: crate::study::hysteresis(study, &rows),
+        resonance: crate::study::resonance_summary(study, &rows),
         points: rows,
         missing,
     };
@@ -455,6 +458,29 @@ fn write_summary(
         }
         if let (Some(d), Some(v)) = (h.largest_abs_difference_nm, h.largest_at_speed_rpm) {
             println!("largest |torque(up) - torque(down)|: {d:.5} N m at {v} rpm");
+        }
+    }
+    if let Some(r) = &summary.resonance {
+        for p in [&r.down, &r.up].into_iter().flatten() {
+            println!(
+                "{} path: peak {:.2} Hz, {:.4e} m; steepest step {} -> {} Hz (ratio {})",
+                p.path,
+                p.peak_hz,
+                p.peak_amplitude_m,
+                p.steepest_from_hz.map_or("-".into(), |f| f.to_string()),
+                p.steepest_to_hz.map_or("-".into(), |f| f.to_string()),
+                p.steepest_ratio.map_or("-".into(), |x| format!("{x:.3}"))
+            );
+        }
+        if let (Some(d), Some(f)) = (r.largest_relative_difference, r.largest_at_frequency_hz) {
+            println!(
+                "largest |A(up) - A(down)| / max: {d:.4} at {f} Hz: {}",
+                if r.jumps {
+                    "jumps (two coexisting states; each path's steepest step is its jump)"
+                } else {
+                    "no jumps"
+                }
+            );
         }
     }
     let json = out.join("summary.json");
@@ -597,7 +623,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
             .sweeps
             .iter()
             .position(|s| s.parameter == "frequency_hz"),
-        Protocol::Points | Protocol::SpeedCycle => None,
+        Protocol::Points | Protocol::SpeedCycle | Protocol::ResonanceSweep => None,
     }
     .unwrap_or(0);
     let pname = study.sweeps[primary].parameter.clone();
@@ -618,7 +644,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
                 r.current_amplitude_a
             }),
         ],
-        Protocol::Points | Protocol::SpeedCycle => vec![
+        Protocol::Points | Protocol::SpeedCycle | Protocol::ResonanceSweep => vec![
             ("speed_rpm", "speed [rpm]", |r| r.speed_rpm),
             ("torque_nm", "torque [N m]", |r| r.torque_nm),
         ],
@@ -721,17 +747,47 @@ type CyclePath = (String, Vec<(f64, f64, Option<f64>)>);
 /// the up path in two colours (the up line starts at the lowest point).
 fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
     type Value = fn(&PointResult) -> Option<(f64, Option<f64>)>;
-    let ys: Vec<(&str, &str, Value)> = vec![
-        ("torque_nm", "torque [N m] (bars: std in the window)", |r| {
-            r.torque_nm.map(|t| (t, r.torque_std_nm))
-        }),
-        ("operating_amplitude", "operating amplitude [um]", |r| {
-            r.operating_amplitude_m.map(|a| (a * 1e6, None))
-        }),
-        ("efficiency", "efficiency [%]", |r| {
-            r.efficiency.map(|e| (100.0 * e, None))
-        }),
-    ];
+    let resonance = study.protocol == Protocol::ResonanceSweep;
+    // The speed cycle against the measured speed, the resonance sweep
+    // against the drive frequency.
+    let x_of: fn(&PointResult) -> Option<f64> = if resonance {
+        |r| Some(r.inputs[0].1)
+    } else {
+        |r| r.speed_rpm
+    };
+    let xname = if resonance {
+        "frequency_hz"
+    } else {
+        "speed_rpm"
+    };
+    let ys: Vec<(&str, &str, Value)> = if resonance {
+        vec![
+            ("operating_amplitude", "operating amplitude [um]", |r| {
+                r.operating_amplitude_m.map(|a| (a * 1e6, None))
+            }),
+            ("admittance", "admittance |Y_A| [S]", |r| {
+                r.admittance_s.map(|a| (a, None))
+            }),
+            ("admittance_phase", "admittance phase [deg]", |r| {
+                r.admittance_phase_deg.map(|a| (a, None))
+            }),
+            ("speed_rpm", "speed [rpm] (bars: std in the window)", |r| {
+                r.speed_rpm.map(|v| (v, r.speed_std_rpm))
+            }),
+        ]
+    } else {
+        vec![
+            ("torque_nm", "torque [N m] (bars: std in the window)", |r| {
+                r.torque_nm.map(|t| (t, r.torque_std_nm))
+            }),
+            ("operating_amplitude", "operating amplitude [um]", |r| {
+                r.operating_amplitude_m.map(|a| (a * 1e6, None))
+            }),
+            ("efficiency", "efficiency [%]", |r| {
+                r.efficiency.map(|e| (100.0 * e, None))
+            }),
+        ]
+    };
     let ok: Vec<&PointResult> = rows.iter().filter(|r| r.status == "ok").collect();
     let mut written = 0;
     for (stem, y_label, f) in ys {
@@ -740,7 +796,7 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
                 .filter(|r| r.path.as_deref() == Some(path))
                 .filter_map(|r| {
                     let (y, e) = f(r)?;
-                    Some((r.speed_rpm?, y, e))
+                    Some((x_of(r)?, y, e))
                 })
                 .filter(|(x, y, _)| x.is_finite() && y.is_finite())
                 .collect()
@@ -759,13 +815,18 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
         if series.is_empty() {
             continue;
         }
-        let title = format!("{}: {stem} against speed, down and up", study.name);
+        let title = format!(
+            "{}: {stem} against {}, down and up",
+            study.name,
+            if resonance { "frequency" } else { "speed" }
+        );
         for ext in ["svg", "png"] {
-            let path = dir.join(format!("{stem}-vs-speed_rpm.{ext}"));
+            let path = dir.join(format!("{stem}-vs-{xname}.{ext}"));
             let r = if ext == "svg" {
                 draw_cycle(
                     SVGBackend::new(&path, (900, 480)).into_drawing_area(),
                     &title,
+                    xname,
                     y_label,
                     &series,
                 )
@@ -773,6 +834,7 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
                 draw_cycle(
                     BitMapBackend::new(&path, (900, 480)).into_drawing_area(),
                     &title,
+                    xname,
                     y_label,
                     &series,
                 )
@@ -787,6 +849,7 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
 fn draw_cycle<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
+    x_name: &str,
     y_label: &str,
     series: &[CyclePath],
 ) -> Result<(), Box<dyn std::error::Error>>
@@ -799,14 +862,8 @@ where
             [(x, y - e), (x, y + e)]
         })
     });
-    let mut chart = super::plot::chart_frame(
-        &root,
-        title,
-        &parameter_label("speed_rpm"),
-        y_label,
-        all,
-        0.05,
-    )?;
+    let mut chart =
+        super::plot::chart_frame(&root, title, &parameter_label(x_name), y_label, all, 0.05)?;
     for (label, pts) in series {
         let color = if label == "down" { BLUE } else { RED }.to_rgba();
         chart.draw_series(LineSeries::new(

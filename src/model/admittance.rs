@@ -29,11 +29,13 @@ pub struct StatorAdmittance {
     /// Lowest phase of `Y` between the two, degrees (-90 capacitive ... +90).
     pub phase_minimum_deg: f64,
     pub phase_minimum_hz: f64,
-    /// Clamped capacitance of electrode A, F.
+    /// Clamped capacitance of electrode A over the full ring, F.
     pub clamped_capacitance_f: f64,
 }
 
-/// `Y_A(omega)` of the free stator, in siemens.
+/// `Y_A(omega)` of the free stator, in siemens, for the full ring (the
+/// model's current divided by `n_waves / ring_waves`, as the transient
+/// records the electrode currents).
 pub fn stator_admittance(model: &Model, frequency_hz: f64) -> Complex<f64> {
     let m = &model.stator_matrices;
     let w = 2.0 * PI * frequency_hz;
@@ -52,7 +54,7 @@ pub fn stator_admittance(model: &Model, frequency_hz: f64) -> Complex<f64> {
         .unwrap_or_else(|| DVector::zeros(n));
     let motional: Complex<f64> = (0..n).map(|i| q[i] * f[i]).sum();
     let c0 = model.piezo.capacitance_f[0][0];
-    Complex::new(0.0, w) * (Complex::new(c0, 0.0) + motional)
+    Complex::new(0.0, w) * (Complex::new(c0, 0.0) + motional) / model.geometry.ring_fraction
 }
 
 /// Golden-section minimum of `g` on `[a, b]`.
@@ -116,7 +118,7 @@ pub fn stator_admittance_summary(model: &Model) -> StatorAdmittance {
             .arg()
             .to_degrees(),
         phase_minimum_hz,
-        clamped_capacitance_f: model.piezo.capacitance_f[0][0],
+        clamped_capacitance_f: model.piezo.capacitance_f[0][0] / model.geometry.ring_fraction,
     }
 }
 
@@ -143,7 +145,7 @@ impl StatorAdmittance {
              resonance      {:10.1} Hz  |Y| {:.4e} S\n\
              antiresonance  {:10.1} Hz  |Y| {:.4e} S  (split {:.1} Hz, C_m/C0 {:.5})\n\
              phase minimum  {:10.2} deg at {:.1} Hz\n\
-             clamped capacitance {:.4e} F (model length)\n",
+             clamped capacitance {:.4e} F (admittances and capacitance: full ring)\n",
             self.resonance_hz,
             self.resonance_admittance_s,
             self.antiresonance_hz,

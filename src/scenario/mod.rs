@@ -91,6 +91,11 @@ pub struct ModelSection {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rotor_harmonics: Option<u32>,
     pub electrode_shape: ElectrodeShape,
+    /// The rotor lifted off the stator: no contact, the stator vibrates
+    /// freely under the drive (the free stator of seed Figs. 4.5-4.6 and
+    /// `usm modes` block e) and the rotor stays at rest. Transient only.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub free_stator: bool,
 }
 
 impl Default for ModelSection {
@@ -101,6 +106,7 @@ impl Default for ModelSection {
             harmonics: 15,
             rotor_harmonics: None,
             electrode_shape: ElectrodeShape::Sinusoidal,
+            free_stator: false,
         }
     }
 }

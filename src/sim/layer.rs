@@ -72,6 +72,9 @@ pub struct LayerModel {
     point_rows: TrigRows,
     /// Antiderivative rows at the cell boundaries, in rotor coordinates.
     boundary_rows: TrigRows,
+    /// The rotor lifted off (`model.free_stator`): no zone is ever found,
+    /// so every point is free and the layer carries no force.
+    pub lifted: bool,
 }
 
 /// Value, derivative, second-derivative and antiderivative rows of the basis
@@ -269,6 +272,7 @@ impl LayerModel {
             grid_rows: TrigRows::default(),
             point_rows: TrigRows::default(),
             boundary_rows: TrigRows::default(),
+            lifted: false,
         }
         .with_tables()
     }
@@ -515,6 +519,9 @@ impl LayerModel {
         let cd = f.rotor_speed_m_s;
         ws.zones.clear();
         ws.full_contact = false;
+        if self.lifted {
+            return;
+        }
         let g = self.grid;
         let h = self.length_m / g as f64;
         let t = &self.grid_rows;

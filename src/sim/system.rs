@@ -245,7 +245,7 @@ impl<'m> MotorSystem<'m> {
         }
         let sb = &model.stator_basis;
         let rb = &model.rotor_basis;
-        let layer = LayerModel::new(
+        let mut layer = LayerModel::new(
             model.geometry.strip_width_m,
             model.layer.normal_stiffness_n_m3,
             model.layer.shear_stiffness_n_m3,
@@ -258,6 +258,7 @@ impl<'m> MotorSystem<'m> {
             friction,
             sb.harmonics.max(rb.harmonics),
         );
+        layer.lifted = model.scenario.model.free_stator;
         let switched = matches!(friction, TransientFriction::CoulombSwitched { .. });
         let layout = Layout {
             ns: sb.dim(),
@@ -903,6 +904,11 @@ impl OdeSystem for MotorSystem<'_> {
             TransientFriction::CoulombSwitched { mu_static, .. } => mu_static,
             _ => return,
         };
+        if self.layer.lifted {
+            // No contact ever: no switch to locate.
+            g.iter_mut().for_each(|v| *v = 1.0);
+            return;
+        }
         let l = self.layout;
         let cd = self.rotor_speed(t, y);
         let f = self.fields(y, cd);

@@ -465,9 +465,17 @@ impl SteadySolver<'_> {
                 let xg: Vec<f64> = (0..nu)
                     .map(|i| (y[i] + frac * (yn[i] - y[i])) * w.col[i])
                     .collect();
-                // A failure here loses nothing already computed: the branch
-                // ends at its last converged point and says why.
-                match self.solve(&ope, Some(&xg)) {
+                // The interpolated guess first, then the converged states on
+                // either side of the end (measured: the guess can miss where
+                // the rigid rotor's torque balance is flat, at no load). A
+                // failure of all three loses nothing already computed: the
+                // branch ends at its last converged point and says why.
+                let scaled = |v: &[f64]| -> Vec<f64> { (0..nu).map(|i| v[i] * w.col[i]).collect() };
+                let solved = self
+                    .solve(&ope, Some(&xg))
+                    .or_else(|e| self.solve(&ope, Some(&scaled(&y))).map_err(|_| e))
+                    .or_else(|e| self.solve(&ope, Some(&scaled(&yn))).map_err(|_| e));
+                match solved {
                     Ok(st) => points.push(BranchPoint {
                         parameter: options.end,
                         parameter_rate: t[nu],
@@ -571,19 +579,31 @@ impl SteadySolver<'_> {
         op: &OperatingPoint,
         above_hz: f64,
     ) -> Result<super::SteadyState, SteadyError> {
-        let o = ContinuationOptions {
-            parameter: Parameter::FrequencyHz,
-            start: op.frequency_hz + above_hz,
-            end: op.frequency_hz,
-            points: 40,
-            max_steps: 4000,
-            corrector_iterations: 15,
-            max_turning_points: 0,
-        };
-        if let Ok(b) = self.continuation(op, &o, None) {
-            let last = b.points.last().expect("a branch has points");
-            if last.parameter == op.frequency_hz {
-                return self.solve(op, Some(&last.unknowns));
+        // Newton from the free response can miss at one start frequency and
+        // not at its neighbours (measured: usr60-rig at no load from
+        // 46.9 kHz, while 46.5 and 47.3 kHz converge), so a few starts are
+        // tried before the fallback.
+        for factor in [1.0, 0.8, 1.25, 0.6] {
+            let o = ContinuationOptions {
+                parameter: Parameter::FrequencyHz,
+                start: op.frequency_hz + factor * above_hz,
+                end: op.frequency_hz,
+                points: 40,
+                max_steps: 4000,
+                corrector_iterations: 15,
+                max_turning_points: 0,
+            };
+            match self.continuation(op, &o, None) {
+                Ok(b) => {
+                    let last = b.points.last().expect("a branch has points");
+                    if last.parameter == op.frequency_hz {
+                        return self.solve(op, Some(&last.unknowns));
+                    }
+                    // Folded back before the target (or its end solve
+                    // failed): not a start problem, so no other start.
+                    break;
+                }
+                Err(_) => continue,
             }
         }
         self.solve(op, None)

@@ -83,6 +83,10 @@ pub enum Protocol {
     /// Transient, speed mode: the swept speeds down then back up, each point
     /// warm-started from the previous one's end (docs/study.md).
     SpeedCycle,
+    /// Transient: the swept frequencies down then back up, each point
+    /// warm-started from the previous one's end, the drive's phase
+    /// continuous (docs/study.md).
+    ResonanceSweep,
 }
 
 impl Protocol {
@@ -92,6 +96,16 @@ impl Protocol {
             Protocol::SpeedTorque => "speed_torque",
             Protocol::Resonance => "resonance",
             Protocol::SpeedCycle => "speed_cycle",
+            Protocol::ResonanceSweep => "resonance_sweep",
+        }
+    }
+
+    /// The parameter a cycle protocol steps down and back up.
+    pub fn cycle_parameter(self) -> Option<&'static str> {
+        match self {
+            Protocol::SpeedCycle => Some("speed_rpm"),
+            Protocol::ResonanceSweep => Some("frequency_hz"),
+            _ => None,
         }
     }
 }
@@ -217,9 +231,10 @@ pub fn point_key(toml: &str) -> String {
 /// The key of a speed-cycle point: its resolved scenario, the key of the
 /// point it warm-starts from (none for the first) and this usm version, so
 /// a changed earlier point makes every later one new.
-pub fn cycle_point_key(toml: &str, predecessor: Option<&str>) -> String {
+pub fn cycle_point_key(toml: &str, protocol: Protocol, predecessor: Option<&str>) -> String {
     key_of(format!(
-        "{toml}\nspeed_cycle after {}",
+        "{toml}\n{} after {}",
+        protocol.name(),
         predecessor.unwrap_or("the base's start")
     ))
 }
@@ -380,36 +395,37 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
         ("average_s", spec.average_s),
         ("start_s", spec.start_s),
     ];
-    if spec.protocol != Protocol::SpeedCycle {
+    let Some(parameter) = spec.protocol.cycle_parameter() else {
         if let Some((k, Some(v))) = keys.iter().find(|(_, v)| v.is_some()) {
             return Err(ScenarioError::field(
                 k,
                 v,
                 &format!(
-                    "given only with protocol = \"speed_cycle\" (protocol = \"{}\")",
+                    "given only with protocol = \"speed_cycle\" or \"resonance_sweep\" (protocol = \"{}\")",
                     spec.protocol.name()
                 ),
             ));
         }
         return Ok(None);
-    }
+    };
+    let protocol = format!("\"{}\"", spec.protocol.name());
     if spec.engine != Engine::Transient {
         return Err(ScenarioError::field(
             "protocol",
-            "\"speed_cycle\"",
+            &protocol,
             &format!(
                 "used with engine = \"transient\" (engine = \"{}\": the cycle's points warm-start from each other)",
                 spec.engine.name()
             ),
         ));
     }
-    if sweeps.len() != 1 || sweeps[0].parameter != "speed_rpm" {
+    if sweeps.len() != 1 || sweeps[0].parameter != parameter {
         let given: Vec<&str> = sweeps.iter().map(|s| s.parameter.as_str()).collect();
         return Err(ScenarioError::field(
             "protocol",
-            "\"speed_cycle\"",
+            &protocol,
             &format!(
-                "used with exactly one [[sweep]], of speed_rpm (swept: [{}])",
+                "used with exactly one [[sweep]], of {parameter} (swept: [{}])",
                 given.join(", ")
             ),
         ));
@@ -420,8 +436,9 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
             &format!("sweep[0].values[{i}]"),
             v[i],
             &format!(
-                "below the value before it ({}): speed_cycle's speeds are given from high to low",
-                v[i - 1]
+                "below the value before it ({}): {}'s values are given from high to low",
+                v[i - 1],
+                spec.protocol.name()
             ),
         ));
     }
@@ -429,7 +446,7 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
         return Err(ScenarioError::field(
             "set.duration_s",
             spec.set["duration_s"],
-            "not set with protocol = \"speed_cycle\" (a point runs settle_s + average_s)",
+            &format!("not set with protocol = {protocol} (a point runs settle_s + average_s)"),
         ));
     }
     for (k, v) in keys {
@@ -448,39 +465,52 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
     }))
 }
 
-/// The speed cycle's points: `speeds` (high to low) down, then back up
-/// without repeating the lowest. The first point is the base switched to
-/// speed mode at the first speed, from the base's own start; every later
-/// point continues the previous one's run (its motor time and state), the
-/// prescribed speed ramping from the previous speed to its own over
-/// `ramp_s`.
+/// A cycle's points: the `values` (high to low) down, then back up
+/// without repeating the lowest. The first point is the base with the
+/// first value (speed_cycle: switched to speed mode), from the base's own
+/// start; every later point continues the previous one's run (its motor
+/// time and state), the value ramping from the previous one to its own
+/// over `ramp_s`. resonance_sweep: a point's scenario is its predecessor's
+/// with one more frequency ramp, so the drive's phase, the integral of the
+/// frequency from t = 0, continues exactly across the warm start.
 fn cycle_points(
     fixed: &Scenario,
-    speeds: &[f64],
+    protocol: Protocol,
+    values: &[f64],
     c: &Cycle,
 ) -> Result<Vec<StudyPoint>, ScenarioError> {
-    let n = speeds.len();
-    let order: Vec<(f64, &str)> = speeds
+    let parameter = protocol.cycle_parameter().expect("a cycle protocol");
+    let n = values.len();
+    let order: Vec<(f64, &str)> = values
         .iter()
         .map(|&v| (v, "down"))
-        .chain(speeds[..n - 1].iter().rev().map(|&v| (v, "up")))
+        .chain(values[..n - 1].iter().rev().map(|&v| (v, "up")))
         .collect();
     let mut points: Vec<StudyPoint> = Vec::with_capacity(order.len());
     let mut t0 = 0.0;
-    for (index, &(speed, path)) in order.iter().enumerate() {
-        let mut sc = fixed.clone();
-        apply(&mut sc, "speed_rpm", speed).expect("a parameter");
+    for (index, &(value, path)) in order.iter().enumerate() {
+        let mut sc = match points.last() {
+            Some(prev) if protocol == Protocol::ResonanceSweep => prev.scenario.clone(),
+            _ => fixed.clone(),
+        };
         let duration = if index == 0 {
+            apply(&mut sc, parameter, value).expect("a parameter");
             c.start_s + c.average_s
         } else {
             let prev = &points[index - 1];
             t0 = prev.window.expect("a cycle point").1;
-            sc.schedule.retain(|e| e.quantity != Quantity::SpeedRpm);
-            sc.load.speed_rpm = order[index - 1].0;
+            let quantity = if protocol == Protocol::SpeedCycle {
+                apply(&mut sc, parameter, value).expect("a parameter");
+                sc.schedule.retain(|e| e.quantity != Quantity::SpeedRpm);
+                sc.load.speed_rpm = order[index - 1].0;
+                Quantity::SpeedRpm
+            } else {
+                Quantity::FrequencyHz
+            };
             sc.schedule.push(crate::scenario::ScheduleEntry {
                 time_s: t0,
-                quantity: Quantity::SpeedRpm,
-                value: speed,
+                quantity,
+                value,
                 ramp_s: c.ramp_s,
             });
             c.settle_s + c.average_s
@@ -489,7 +519,7 @@ fn cycle_points(
         // As the run computes its end: start plus duration.
         let t_end = t0 + duration;
         let window_from = t_end - c.average_s;
-        let at = format!("point {index} (speed_rpm = {speed}, {path})");
+        let at = format!("point {index} ({parameter} = {value}, {path})");
         sc.validate()
             .map_err(|e| ScenarioError::new(format!("{at}: {e}")))?;
         // The window must hold whole periods (two at least) of the drive there.
@@ -509,10 +539,10 @@ fn cycle_points(
             ));
         }
         let toml = sc.to_toml_string();
-        let key = cycle_point_key(&toml, points.last().map(|p| p.key.as_str()));
+        let key = cycle_point_key(&toml, protocol, points.last().map(|p| p.key.as_str()));
         points.push(StudyPoint {
             index,
-            inputs: vec![("speed_rpm".into(), speed)],
+            inputs: vec![(parameter.into(), value)],
             scenario: sc,
             toml,
             key,
@@ -642,7 +672,8 @@ impl Study {
                 .unwrap_or_else(|| "study".into())
         });
         if let Some(c) = cycle {
-            let points = cycle_points(&fixed, &sweeps[0].values, &c).map_err(|e| err(origin, e))?;
+            let points = cycle_points(&fixed, spec.protocol, &sweeps[0].values, &c)
+                .map_err(|e| err(origin, e))?;
             return Ok(Self {
                 file: file.to_path_buf(),
                 name,
@@ -789,6 +820,12 @@ pub struct PointResult {
     pub squeal_hz: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub squeal_db: Option<f64>,
+    /// Cycles: electrode A's fundamental admittance `|I1|/|V1|` (S) and its
+    /// phase (deg, seed 2.98), with B driven as the scenario says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub admittance_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub admittance_phase_deg: Option<f64>,
 }
 
 /// What `points/<key>.json` holds.
@@ -830,6 +867,8 @@ impl PointResult {
             squeal_source: None,
             squeal_hz: None,
             squeal_db: None,
+            admittance_s: None,
+            admittance_phase_deg: None,
         }
     }
 
@@ -962,6 +1001,8 @@ fn transient(
             squeal_source: squeal.map(|c| c.source.clone()),
             squeal_hz: squeal.map(|c| c.frequency_hz),
             squeal_db: squeal.map(|c| c.level_db),
+            admittance_s: report.electrodes.first().map(|e| e.admittance_s),
+            admittance_phase_deg: report.electrodes.first().map(|e| e.admittance_phase_deg),
             ..cycle
         };
     }
@@ -1103,6 +1144,9 @@ pub struct Summary {
     /// speed_cycle: torque(up) - torque(down) at the speeds of both paths.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hysteresis: Option<Hysteresis>,
+    /// resonance_sweep: the peaks, steepest steps and jumps of both paths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resonance: Option<ResonanceSummary>,
 }
 
 /// One speed visited on the way down and on the way up.
@@ -1129,7 +1173,9 @@ pub struct Hysteresis {
 /// The speed cycle's hysteresis from the rows that succeeded: each down
 /// point paired with the up point of the same prescribed speed.
 pub fn hysteresis(study: &Study, rows: &[PointResult]) -> Option<Hysteresis> {
-    study.cycle?;
+    if study.protocol != Protocol::SpeedCycle {
+        return None;
+    }
     let ok = |i: usize| rows.iter().find(|r| r.index == i && r.status == "ok");
     let mut pairs = Vec::new();
     for down in study
@@ -1188,6 +1234,10 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
     if cycle {
         s.push_str("reactive_power_var,beating_verdict,beating_depth,growing_harmonics,squeal_source,squeal_hz,squeal_db,window_from_s,window_to_s,");
     }
+    let resonance = study.protocol == Protocol::ResonanceSweep;
+    if resonance {
+        s.push_str("admittance_s,admittance_phase_deg,");
+    }
     s.push_str("error\n");
     for r in rows {
         s.push_str(&format!("{},{}", r.index, r.key));
@@ -1224,6 +1274,9 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
                 opt(&r.window_to_s),
             ]);
         }
+        if resonance {
+            cells.extend([opt(&r.admittance_s), opt(&r.admittance_phase_deg)]);
+        }
         cells.push(
             r.error
                 .as_deref()
@@ -1252,7 +1305,148 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
             opt(&h.largest_at_speed_rpm)
         ));
     }
+    if let Some(r) = resonance_summary(study, rows) {
+        s.push_str("# resonance: path,peak_hz,peak_amplitude_m,steepest_from_hz,steepest_to_hz,steepest_ratio\n");
+        for p in [&r.down, &r.up].into_iter().flatten() {
+            s.push_str(&format!(
+                "# {},{},{},{},{},{}\n",
+                p.path,
+                p.peak_hz,
+                p.peak_amplitude_m,
+                opt(&p.steepest_from_hz),
+                opt(&p.steepest_to_hz),
+                opt(&p.steepest_ratio)
+            ));
+        }
+        s.push_str(&format!(
+            "# largest |A(up) - A(down)| / max: {} at {} Hz; jumps: {}\n",
+            opt(&r.largest_relative_difference),
+            opt(&r.largest_at_frequency_hz),
+            r.jumps
+        ));
+    }
     s
+}
+
+/// A path of a resonance sweep, from its rows in the order swept.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResonancePath {
+    pub path: String,
+    /// The amplitude's peak: the vertex of the parabola through the largest
+    /// row and its two neighbours in frequency (the row itself at an end).
+    pub peak_hz: f64,
+    pub peak_amplitude_m: f64,
+    /// The step between neighbouring frequencies across which the amplitude
+    /// changes most, in the path's direction, and `A(to) / A(from)`.
+    pub steepest_from_hz: Option<f64>,
+    pub steepest_to_hz: Option<f64>,
+    pub steepest_ratio: Option<f64>,
+}
+
+/// What a resonance sweep shows: each path's peak and steepest step, and
+/// the largest difference between the paths.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResonanceSummary {
+    pub down: Option<ResonancePath>,
+    pub up: Option<ResonancePath>,
+    /// `max_f |A_up - A_down| / max(A_up, A_down)` over the frequencies of both paths.
+    pub largest_relative_difference: Option<f64>,
+    pub largest_at_frequency_hz: Option<f64>,
+    /// The paths differ by more than [`JUMP_RELATIVE_DIFFERENCE`] somewhere:
+    /// two coexisting states, so each path's steepest step is its jump.
+    pub jumps: bool,
+}
+
+/// Relative difference between the down and up paths above which a
+/// resonance sweep reports jumps (a linear resonator's paths coincide once
+/// settled; a quarter separates coexisting branches from settling lag).
+pub const JUMP_RELATIVE_DIFFERENCE: f64 = 0.25;
+
+/// The vertex of the parabola through three points (x, y); `None` when
+/// they are collinear or the vertex lies outside their span.
+pub fn parabola_vertex(p: [(f64, f64); 3]) -> Option<(f64, f64)> {
+    let [(x0, y0), (x1, y1), (x2, y2)] = p;
+    let d = (x0 - x1) * (x0 - x2) * (x1 - x2);
+    let a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / d;
+    let b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / d;
+    let c = y0 - a * x0 * x0 - b * x0;
+    if !(a.is_finite() && a != 0.0) {
+        return None;
+    }
+    let xv = -b / (2.0 * a);
+    let (lo, hi) = (x0.min(x1).min(x2), x0.max(x1).max(x2));
+    (xv >= lo && xv <= hi).then_some((xv, a * xv * xv + b * xv + c))
+}
+
+fn resonance_path(path: &str, rows: &[&PointResult]) -> Option<ResonancePath> {
+    let pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.path.as_deref() == Some(path))
+        .filter_map(|r| Some((r.inputs[0].1, r.operating_amplitude_m?)))
+        .filter(|(f, a)| f.is_finite() && a.is_finite())
+        .collect();
+    let k = (0..pts.len()).max_by(|&i, &j| pts[i].1.total_cmp(&pts[j].1))?;
+    let mut by_f = pts.clone();
+    by_f.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let kf = by_f
+        .iter()
+        .position(|p| *p == pts[k])
+        .expect("the same points");
+    let (peak_hz, peak_amplitude_m) = if kf > 0 && kf + 1 < by_f.len() {
+        parabola_vertex([by_f[kf - 1], by_f[kf], by_f[kf + 1]]).unwrap_or(by_f[kf])
+    } else {
+        by_f[kf]
+    };
+    let steepest = pts
+        .windows(2)
+        .filter(|w| w[0].1 > 0.0 && w[1].1 > 0.0)
+        .max_by(|a, b| {
+            (a[1].1 / a[0].1)
+                .ln()
+                .abs()
+                .total_cmp(&(b[1].1 / b[0].1).ln().abs())
+        });
+    Some(ResonancePath {
+        path: path.into(),
+        peak_hz,
+        peak_amplitude_m,
+        steepest_from_hz: steepest.map(|w| w[0].0),
+        steepest_to_hz: steepest.map(|w| w[1].0),
+        steepest_ratio: steepest.map(|w| w[1].1 / w[0].1),
+    })
+}
+
+/// The resonance sweep's peaks, steepest steps and jumps from the rows that
+/// succeeded; `None` for the other protocols.
+pub fn resonance_summary(study: &Study, rows: &[PointResult]) -> Option<ResonanceSummary> {
+    if study.protocol != Protocol::ResonanceSweep {
+        return None;
+    }
+    let mut ok: Vec<&PointResult> = rows.iter().filter(|r| r.status == "ok").collect();
+    ok.sort_by_key(|r| r.index);
+    let amplitude = |path: &str, f: f64| {
+        ok.iter()
+            .find(|r| r.path.as_deref() == Some(path) && r.inputs[0].1 == f)
+            .and_then(|r| r.operating_amplitude_m)
+    };
+    let mut largest: Option<(f64, f64)> = None;
+    for r in ok.iter().filter(|r| r.path.as_deref() == Some("down")) {
+        let f = r.inputs[0].1;
+        let (Some(d), Some(u)) = (amplitude("down", f), amplitude("up", f)) else {
+            continue;
+        };
+        let rel = (u - d).abs() / d.max(u);
+        if rel.is_finite() && largest.is_none_or(|(x, _)| rel > x) {
+            largest = Some((rel, f));
+        }
+    }
+    Some(ResonanceSummary {
+        down: resonance_path("down", &ok),
+        up: resonance_path("up", &ok),
+        largest_relative_difference: largest.map(|l| l.0),
+        largest_at_frequency_hz: largest.map(|l| l.1),
+        jumps: largest.is_some_and(|l| l.0 > JUMP_RELATIVE_DIFFERENCE),
+    })
 }
 #[cfg(test)]
 mod tests {
@@ -1262,5 +1456,14 @@ mod tests {
     fn fnv_reference_values() {
         assert_eq!(fnv1a64(b""), 0xcbf29ce484222325);
         assert_eq!(fnv1a64(b"a"), 0xaf63dc4c8601ec8c);
+    }
+
+    /// The vertex of a parabola sampled at three uneven points is exact.
+    #[test]
+    fn parabola_vertex_of_three_samples() {
+        let y = |x: f64| 2.0 - 0.5 * (x - 1.3).powi(2);
+        let (xv, yv) = parabola_vertex([(0.0, y(0.0)), (1.0, y(1.0)), (2.5, y(2.5))]).unwrap();
+        assert!((xv - 1.3).abs() < 1e-12 && (yv - 2.0).abs() < 1e-12);
+        assert!(parabola_vertex([(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]).is_none());
     }
 }

@@ -1,0 +1,32 @@
+//! Every shipped study file (`scenarios/study-*.toml`) resolves from a clean
+//! clone: its base is found, every point validates, the grid has the
+//! product of the sweeps' lengths (a cycle 2n - 1 points: down, then up
+//! without repeating the lowest) and every point has its own key.
+
+use usm::study::Study;
+
+#[test]
+fn shipped_study_files_resolve() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("study-") && n.ends_with(".toml"))
+        })
+        .collect();
+    files.sort();
+    assert!(files.len() >= 12, "{files:?}");
+    for f in &files {
+        let s = Study::from_file(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let n: usize = s.sweeps.iter().map(|w| w.values.len()).product();
+        let expected = if s.cycle.is_some() { 2 * n - 1 } else { n };
+        assert_eq!(s.points.len(), expected, "{}", f.display());
+        let mut keys: Vec<&str> = s.points.iter().map(|p| p.key.as_str()).collect();
+        keys.sort();
+        keys.dedup();
+        assert_eq!(keys.len(), s.points.len(), "{}: keys repeat", f.display());
+    }
+}

@@ -12,8 +12,13 @@
 //!   way down and on the way up; the linear stator has no jumps, and the
 //!   settling lag puts the down path's peak below the up path's.
 //!
-//! The last two run about a minute in release: ignored by default (CI's
-//! long step).
+//! - At the rig on one wavelength the resonance sweep jumps down within
+//!   the 300 Hz step that holds the steady branch's fold and back up
+//!   within the step that holds the end of its low branch, and before the
+//!   jump the down path is on the steady branch.
+//!
+//! The last three run about four minutes in release: ignored by default
+//! (CI's long step).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -192,4 +197,127 @@ fn free_stator_resonance_sweep_peaks_at_the_modes_resonance() {
     let rows = summary["points"].as_array().unwrap();
     assert_eq!(rows.len(), 21);
     assert!(rows.iter().all(|p| p["admittance_s"].as_f64().is_some()));
+}
+
+/// The jump phenomenon (seed Fig. 4.15) at the rig on one wavelength: the
+/// transient sweep jumps down where the steady branch folds (39.88 kHz)
+/// and back up where the low, full-contact branch ends (42.91 kHz), each
+/// within one 300 Hz step, and before its jump the down path sits on the
+/// steady upper branch.
+#[test]
+#[ignore]
+fn rig_resonance_sweep_jumps_where_the_steady_branch_folds() {
+    let dir = out("rig");
+    let file = format!("{ROOT}/scenarios/study-rig-resonance-sweep.toml");
+    let t0 = std::time::Instant::now();
+    let (code, o, e) = usm(&["study", &file, "--out", dir.to_str().unwrap()]);
+    eprintln!("study: {:.1} s\n{o}", t0.elapsed().as_secs_f64());
+    assert_eq!(code, 0, "{o}\n{e}");
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let rows = summary["points"].as_array().unwrap();
+    // The steady branch of the same scenario (point 0's resolved file).
+    let key = rows[0]["key"].as_str().unwrap();
+    let scenario = dir.join("points").join(format!("{key}.toml"));
+    let (code, steady, e) = usm(&[
+        "steady",
+        scenario.to_str().unwrap(),
+        "--torque-nm",
+        "0",
+        "--sweep-frequency",
+        "43500..39000",
+        "--direction",
+        "down",
+        "--points",
+        "50",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{e}");
+    let steady: Value = serde_json::from_str(&steady).unwrap();
+    let tp: Vec<f64> = steady["turning_points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(tp.len(), 2, "{tp:?}");
+    let (fold, low_end) = (tp[0].min(tp[1]), tp[0].max(tp[1]));
+    let r = &summary["resonance"];
+    assert_eq!(r["jumps"].as_bool(), Some(true), "{r}");
+    let step = |p: &str| {
+        (
+            r[p]["steepest_from_hz"].as_f64().unwrap(),
+            r[p]["steepest_to_hz"].as_f64().unwrap(),
+            r[p]["steepest_ratio"].as_f64().unwrap(),
+        )
+    };
+    let (df, dt, dr) = step("down");
+    let (uf, ut, ur) = step("up");
+    eprintln!(
+        "steady turning points {fold:.1} and {low_end:.1} Hz; transient jumps down {df} -> {dt} Hz (x{dr:.3}), up {uf} -> {ut} Hz (x{ur:.3})"
+    );
+    assert!(
+        dt < fold && fold < df && dr < 0.5,
+        "down jump {df} -> {dt} Hz (x{dr}) against the fold at {fold} Hz"
+    );
+    assert!(
+        uf < low_end && low_end < ut && ur > 2.0,
+        "up jump {uf} -> {ut} Hz (x{ur}) against the branch end at {low_end} Hz"
+    );
+    // The upper branch: the continuation's points before its first turning point.
+    let branch: Vec<(f64, f64)> = steady["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .take_while(|p| !p[1].as_bool().unwrap())
+        .map(|p| {
+            (
+                p[0].as_f64().unwrap(),
+                p[2]["operating_amplitude_m"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let on_branch = |f: f64| {
+        let w = branch
+            .windows(2)
+            .find(|w| (w[0].0 - f) * (w[1].0 - f) <= 0.0)
+            .expect("within the branch");
+        w[0].1 + (w[1].1 - w[0].1) * (f - w[0].0) / (w[1].0 - w[0].0)
+    };
+    // Compared where the points have settled: not the first two (the
+    // start-up's sweep ends 1.2 ms before the first point's window), and
+    // not within two steps of the fold, where the upper branch's slowest
+    // relaxation rate goes to zero (a saddle-node: measured +1.6 % at
+    // 40.2 kHz, and the 39.9 kHz point already falling off). Settled, the
+    // one-wave transient's amplitude is the steady one's within 0.02 %
+    // (tests/study_long.rs); 1 % leaves room for the 2.5 ms settling.
+    let top = rows[0]["inputs"][0][1].as_f64().unwrap();
+    let step_hz = top - rows[1]["inputs"][0][1].as_f64().unwrap();
+    let mut worst: f64 = 0.0;
+    let mut compared = 0;
+    for row in rows.iter().filter(|p| p["path"] == "down") {
+        let f = row["inputs"][0][1].as_f64().unwrap();
+        if f > top - 1.5 * step_hz || f < fold + 2.0 * step_hz {
+            continue;
+        }
+        compared += 1;
+        // Settled by the analysis' criterion, within the point's 3.5 ms.
+        let t = row["settle_time_s"].as_f64();
+        assert_eq!(row["settled"].as_bool(), Some(true), "{f} Hz: {row}");
+        assert!(
+            t.is_some_and(|t| (0.0..3.5e-3).contains(&t)),
+            "{f} Hz: settle time {t:?}"
+        );
+        let a = row["operating_amplitude_m"].as_f64().unwrap();
+        let rel = a / on_branch(f) - 1.0;
+        eprintln!(
+            "  down {f} Hz: transient {:.4} um, steady {:.4} um ({:+.3} %)",
+            a * 1e6,
+            on_branch(f) * 1e6,
+            100.0 * rel
+        );
+        worst = worst.max(rel.abs());
+    }
+    assert!(compared >= 6, "{compared} points compared");
+    assert!(worst < 0.01, "down path off the steady branch by {worst}");
 }

@@ -30,3 +30,24 @@ fn shipped_study_files_resolve() {
         assert_eq!(keys.len(), s.points.len(), "{}: keys repeat", f.display());
     }
 }
+
+/// `simulation.layer_points_per_wave` sets the transient's layer points
+/// (per wavelength over the model) and is refused below 8, naming the key.
+#[test]
+fn layer_points_per_wave_reaches_the_run_options() {
+    let mut sc = usm::scenario::Scenario::preset("usr60").unwrap();
+    let default = usm::sim::RunOptions::from_model(&usm::model::Model::build(&sc).unwrap());
+    assert_eq!(default.layer_points, 64 * 3);
+    sc.simulation.layer_points_per_wave = Some(128);
+    let model = usm::model::Model::build(&sc).unwrap();
+    assert_eq!(
+        usm::sim::RunOptions::from_model(&model).layer_points,
+        128 * 3
+    );
+    sc.simulation.layer_points_per_wave = Some(4);
+    let e = sc.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("simulation.layer_points_per_wave") && e.contains(">= 8"),
+        "{e}"
+    );
+}

@@ -90,6 +90,11 @@ fn result_text(r: &PointResult) -> String {
     if let (Some(src), Some(f)) = (&r.squeal_source, r.squeal_hz) {
         s += &format!(", squeal {src} {f:.0} Hz");
     }
+    match (r.settled, r.settle_time_s) {
+        (Some(true), Some(t)) => s += &format!(", settled after {:.3} ms", t * 1e3),
+        (Some(false), _) => s += ", NOT SETTLED",
+        _ => {}
+    }
     s
 }
 
@@ -463,10 +468,15 @@ fn write_summary(
     if let Some(r) = &summary.resonance {
         for p in [&r.down, &r.up].into_iter().flatten() {
             println!(
-                "{} path: peak {:.2} Hz, {:.4e} m; steepest step {} -> {} Hz (ratio {})",
+                "{} path: peak {:.2} Hz, {:.4e} m{}; steepest step {} -> {} Hz (ratio {})",
                 p.path,
                 p.peak_hz,
                 p.peak_amplitude_m,
+                if p.peak_at_end {
+                    " (at the end of the range: the resonance lies beyond it)"
+                } else {
+                    ""
+                },
                 p.steepest_from_hz.map_or("-".into(), |f| f.to_string()),
                 p.steepest_to_hz.map_or("-".into(), |f| f.to_string()),
                 p.steepest_ratio.map_or("-".into(), |x| format!("{x:.3}"))
@@ -611,7 +621,7 @@ fn parameter_label(p: &str) -> String {
 fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
-    if study.protocol == Protocol::SpeedCycle {
+    if study.cycle.is_some() {
         return plot_cycle(study, rows, dir);
     }
     let primary = match study.protocol {

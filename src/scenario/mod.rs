@@ -257,6 +257,12 @@ pub struct SimulationSection {
     pub max_wall_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_steps: Option<u64>,
+    /// Material points of the layer per wavelength (default 64). The
+    /// tangential resultant converges at first order in their spacing
+    /// (0.87 % of the speed at 128 under 0.1 N m, `tests/steady_transient.rs`);
+    /// `usm run --layer-points` overrides the total.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub layer_points_per_wave: Option<u32>,
 }
 
 /// Longest run a scenario may ask for, in excitation periods (at the usual
@@ -283,6 +289,7 @@ impl Default for SimulationSection {
             balance_tolerance: 1.0e-6,
             max_wall_s: None,
             max_steps: None,
+            layer_points_per_wave: None,
         }
     }
 }
@@ -728,6 +735,15 @@ impl Scenario {
         )?;
         if let Some(w) = s.max_wall_s {
             check("simulation.max_wall_s", w, Rule::Positive)?;
+        }
+        if let Some(p) = s.layer_points_per_wave {
+            if p < 8 {
+                return Err(ScenarioError::field(
+                    "simulation.layer_points_per_wave",
+                    p,
+                    "an integer >= 8",
+                ));
+            }
         }
         if s.max_steps == Some(0) {
             return Err(ScenarioError::field(

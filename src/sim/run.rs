@@ -167,7 +167,8 @@ impl RunOptions {
         Self {
             duration_s: s.simulation.duration_s,
             samples_per_period: s.output.samples_per_period,
-            layer_points: 64 * model.geometry.n_waves,
+            layer_points: s.simulation.layer_points_per_wave.unwrap_or(64) as usize
+                * model.geometry.n_waves,
             rtol: s.simulation.relative_tolerance,
             method: match s.simulation.scheme {
                 crate::scenario::IntegrationMethod::Dop853 => Method::Dop853,

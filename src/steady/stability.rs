@@ -351,7 +351,9 @@ pub fn analyze(
         )));
     }
     let op = &state.point;
-    let points = options.layer_points.unwrap_or(64 * model.geometry.n_waves);
+    let points = options
+        .layer_points
+        .unwrap_or(crate::sim::RunOptions::from_model(model).layer_points);
     let excitation = Excitation {
         frequency_hz: Signal::constant(op.frequency_hz),
         voltage_a_v: Signal::constant(op.voltage_a_v),

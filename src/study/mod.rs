@@ -820,6 +820,14 @@ pub struct PointResult {
     pub squeal_hz: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub squeal_db: Option<f64>,
+    /// Transient: whether speed, torque and operating amplitude all settled
+    /// by the analysis' criterion (`usm analyze`: the per-period means stay
+    /// within its band to the end) over the whole point, and how long after
+    /// the point's start the last of them did (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settled: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settle_time_s: Option<f64>,
     /// Cycles: electrode A's fundamental admittance `|I1|/|V1|` (S) and its
     /// phase (deg, seed 2.98), with B driven as the scenario says.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -869,6 +877,8 @@ impl PointResult {
             squeal_db: None,
             admittance_s: None,
             admittance_phase_deg: None,
+            settled: None,
+            settle_time_s: None,
         }
     }
 
@@ -974,6 +984,37 @@ fn transient(
             ..Default::default()
         },
     )?;
+    // Settling over the whole point, not only the window of the means.
+    let start = p.start_s.unwrap_or(0.0);
+    let whole = crate::analysis::analyze(
+        &path,
+        &crate::analysis::AnalysisOptions {
+            from_s: Some(start),
+            to_s: to,
+            ..Default::default()
+        },
+    )?;
+    // The quantities the load leaves free: under a load torque the speed
+    // (the mean contact torque equals the load once it settles; at no load
+    // the torque's per-period mean ripples far outside the criterion's band
+    // of 1e-5 N m), under a prescribed speed the torque; and the amplitude.
+    let free = match p.scenario.load.mode {
+        LoadMode::Torque => "speed",
+        LoadMode::Speed => "torque",
+    };
+    let checked: Vec<&crate::analysis::Settling> = whole
+        .settling
+        .iter()
+        .filter(|s| s.quantity == free || s.quantity == "operating amplitude")
+        .collect();
+    let settled = checked.iter().all(|s| s.settled);
+    let settle_time_s = settled.then(|| {
+        checked
+            .iter()
+            .filter_map(|s| s.from_s)
+            .fold(start, f64::max)
+            - start
+    });
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let currents: Vec<f64> = report
         .electrodes
@@ -1017,6 +1058,8 @@ fn transient(
         output_power_w: Some(report.output_power_w),
         efficiency: Some(report.efficiency),
         window_from_s: Some(from),
+        settled: Some(settled),
+        settle_time_s,
         ..cycle
     })
 }
@@ -1238,6 +1281,10 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
     if resonance {
         s.push_str("admittance_s,admittance_phase_deg,");
     }
+    let transient = study.engine == Engine::Transient;
+    if transient {
+        s.push_str("settled,settle_time_s,");
+    }
     s.push_str("error\n");
     for r in rows {
         s.push_str(&format!("{},{}", r.index, r.key));
@@ -1277,6 +1324,9 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
         if resonance {
             cells.extend([opt(&r.admittance_s), opt(&r.admittance_phase_deg)]);
         }
+        if transient {
+            cells.extend([opt(&r.settled), opt(&r.settle_time_s)]);
+        }
         cells.push(
             r.error
                 .as_deref()
@@ -1306,13 +1356,14 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
         ));
     }
     if let Some(r) = resonance_summary(study, rows) {
-        s.push_str("# resonance: path,peak_hz,peak_amplitude_m,steepest_from_hz,steepest_to_hz,steepest_ratio\n");
+        s.push_str("# resonance: path,peak_hz,peak_amplitude_m,peak_at_end,steepest_from_hz,steepest_to_hz,steepest_ratio\n");
         for p in [&r.down, &r.up].into_iter().flatten() {
             s.push_str(&format!(
-                "# {},{},{},{},{},{}\n",
+                "# {},{},{},{},{},{},{}\n",
                 p.path,
                 p.peak_hz,
                 p.peak_amplitude_m,
+                p.peak_at_end,
                 opt(&p.steepest_from_hz),
                 opt(&p.steepest_to_hz),
                 opt(&p.steepest_ratio)
@@ -1336,6 +1387,9 @@ pub struct ResonancePath {
     /// row and its two neighbours in frequency (the row itself at an end).
     pub peak_hz: f64,
     pub peak_amplitude_m: f64,
+    /// The largest row is at an end of the range: the resonance lies
+    /// beyond it and `peak_hz` is only that end.
+    pub peak_at_end: bool,
     /// The step between neighbouring frequencies across which the amplitude
     /// changes most, in the path's direction, and `A(to) / A(from)`.
     pub steepest_from_hz: Option<f64>,
@@ -1392,7 +1446,8 @@ fn resonance_path(path: &str, rows: &[&PointResult]) -> Option<ResonancePath> {
         .iter()
         .position(|p| *p == pts[k])
         .expect("the same points");
-    let (peak_hz, peak_amplitude_m) = if kf > 0 && kf + 1 < by_f.len() {
+    let peak_at_end = kf == 0 || kf + 1 == by_f.len();
+    let (peak_hz, peak_amplitude_m) = if !peak_at_end {
         parabola_vertex([by_f[kf - 1], by_f[kf], by_f[kf + 1]]).unwrap_or(by_f[kf])
     } else {
         by_f[kf]
@@ -1410,6 +1465,7 @@ fn resonance_path(path: &str, rows: &[&PointResult]) -> Option<ResonancePath> {
         path: path.into(),
         peak_hz,
         peak_amplitude_m,
+        peak_at_end,
         steepest_from_hz: steepest.map(|w| w[0].0),
         steepest_to_hz: steepest.map(|w| w[1].0),
         steepest_ratio: steepest.map(|w| w[1].1 / w[0].1),

@@ -154,17 +154,23 @@ fn usm(args: &[&str]) -> (i32, String, String) {
     )
 }
 
-#[test]
-#[ignore]
-fn free_stator_resonance_sweep_peaks_at_the_modes_resonance() {
-    let dir = out("study");
-    let file = format!("{ROOT}/scenarios/study-free-stator-resonance.toml");
+/// Runs the shipped study `scenarios/NAME.toml` into a fresh folder; its
+/// folder and `summary.json`.
+fn run_study(name: &str, sub: &str) -> (PathBuf, Value) {
+    let dir = out(sub);
+    let file = format!("{ROOT}/scenarios/{name}.toml");
     let t0 = std::time::Instant::now();
     let (code, o, e) = usm(&["study", &file, "--out", dir.to_str().unwrap()]);
     eprintln!("study: {:.1} s\n{o}", t0.elapsed().as_secs_f64());
     assert_eq!(code, 0, "{o}\n{e}");
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    (dir, serde_json::from_str(&text).unwrap())
+}
+
+#[test]
+#[ignore]
+fn free_stator_resonance_sweep_peaks_at_the_modes_resonance() {
+    let (_, summary) = run_study("study-free-stator-resonance", "study");
     let (code, modes, e) = usm(&[
         "modes",
         &format!("{ROOT}/scenarios/usr60-free-stator.toml"),
@@ -207,14 +213,7 @@ fn free_stator_resonance_sweep_peaks_at_the_modes_resonance() {
 #[test]
 #[ignore]
 fn rig_resonance_sweep_jumps_where_the_steady_branch_folds() {
-    let dir = out("rig");
-    let file = format!("{ROOT}/scenarios/study-rig-resonance-sweep.toml");
-    let t0 = std::time::Instant::now();
-    let (code, o, e) = usm(&["study", &file, "--out", dir.to_str().unwrap()]);
-    eprintln!("study: {:.1} s\n{o}", t0.elapsed().as_secs_f64());
-    assert_eq!(code, 0, "{o}\n{e}");
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let (dir, summary) = run_study("study-rig-resonance-sweep", "rig");
     let rows = summary["points"].as_array().unwrap();
     // The steady branch of the same scenario (point 0's resolved file).
     let key = rows[0]["key"].as_str().unwrap();

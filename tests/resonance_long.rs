@@ -20,8 +20,10 @@
 //! The last three run about four minutes in release: ignored by default
 //! (CI's long step).
 
+mod usm_cli;
+use usm_cli::usm;
+
 use std::path::PathBuf;
-use std::process::Command;
 
 use serde_json::Value;
 use usm::model::admittance::stator_admittance;
@@ -140,18 +142,6 @@ fn settled_free_stator_admittance_is_the_frequency_domain_one() {
         assert!(rel < 1e-4, "|Y| at {f} Hz: {rel:e}");
         assert!(dphase.abs() < 0.01, "phase at {f} Hz: {dphase} deg");
     }
-}
-
-fn usm(args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_usm"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
 }
 
 /// Runs the shipped study `scenarios/NAME.toml` into a fresh folder; its

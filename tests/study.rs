@@ -3,24 +3,14 @@
 //! is monotone and mirrors with the drive phase, Slurm scripts and
 //! `--collect`, `--bench`, and input errors name the field.
 
+mod usm_cli;
+use usm_cli::usm;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-fn usm(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_usm"))
-        .args(args)
-        .output()
-        .expect("usm runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).to_string(),
-        String::from_utf8_lossy(&out.stderr).to_string(),
-    )
-}
 
 /// `usm study FILE --jobs J --out OUT`, its wall time printed under `label`.
 fn study_timed(label: &str, file: &str, jobs: &str, out: &Path) -> (i32, String, String) {

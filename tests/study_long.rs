@@ -35,25 +35,15 @@
 //! 196.72 rpm (128), Richardson 187.54 against the steady 187.57 rpm
 //! (-0.015 %): the error halves with the spacing.
 
+mod usm_cli;
+use usm_cli::usm;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 const FREQUENCY_HZ: f64 = 41000.0;
-
-fn usm(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_usm"))
-        .args(args)
-        .output()
-        .expect("usm runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).to_string(),
-        String::from_utf8_lossy(&out.stderr).to_string(),
-    )
-}
 
 /// `usm ARGS`, required to succeed, its wall time printed under `label`.
 fn usm_ok(label: &str, args: &[&str]) -> String {

@@ -310,3 +310,176 @@ fn rig_resonance_sweep_jumps_where_the_steady_branch_folds() {
     assert!(compared >= 6, "{compared} points compared");
     assert!(worst < 0.01, "down path off the steady branch by {worst}");
 }
+
+/// The at-rest amplitudes of different preloads are the same solution of
+/// a linear problem: equal to the integrator's relative tolerance (1e-7;
+/// measured 5e-9).
+const REST_AMPLITUDE_TOLERANCE: f64 = 1e-7;
+
+/// `(2V, 2F)` against `(V, F)`: what does not scale is the integrator's
+/// absolute tolerance (1e-13 m, 1e-6 of these amplitudes) and the event
+/// locator's absolute time tolerance, which move the stick-slip switching
+/// that sets the speed (measured: amplitude 8.7e-7, speed 4.9e-5 of the
+/// largest).
+const SCALING_TOLERANCE: f64 = 2e-4;
+
+fn transitions(resonance: &Value) -> Vec<&Value> {
+    resonance["transitions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .collect()
+}
+
+fn f64_of(v: &Value, field: &str) -> f64 {
+    v[field]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{field} in {v}"))
+}
+
+/// Issue #11, seed Fig. 4.16: the stator amplitude the rotor needs to
+/// start (`study-start-threshold.toml`: 100, 150, 250 N; 170 V, Coulomb,
+/// no load, 48 -> 45.5 -> 48 kHz in 250 Hz steps).
+///
+/// With the contact closed everywhere, a linear layer and Coulomb friction
+/// (positively homogeneous of degree one in the stresses) and no load, the
+/// equations are invariant under scaling voltage and preload together:
+/// `(V, F) -> (2V, 2F)` maps every solution onto one with twice the
+/// displacements and speeds. Hence, measured here:
+/// - held by stick, the stator's amplitude does not depend on the preload;
+/// - the threshold amplitude is proportional to the preload: one ratio
+///   `A* / F` lies in every preload's bracket (the seed measured a rise
+///   that is "not proportional": the model lacks what breaks the scaling,
+///   such as a layer stiffening with compression);
+/// - the same sweep at 340 V and 300 N gives twice the 150 N chain's
+///   amplitudes and speeds, and starts and stops in the same steps.
+#[test]
+#[ignore]
+fn start_threshold_is_proportional_to_the_preload() {
+    let (_, s) = run_study("study-start-threshold", "start-threshold");
+    let points = s["points"].as_array().unwrap();
+    assert!(points.iter().all(|p| p["status"] == "ok"));
+    let chains = s["chains"].as_array().unwrap();
+    assert_eq!(chains.len(), 3);
+    let mut lowest = f64::MIN;
+    let mut highest = f64::MAX;
+    for c in chains {
+        let f_n = c["inputs"][0][1].as_f64().unwrap();
+        let t = transitions(&c["resonance"]);
+        // One start on the way down and one stop on the way back up.
+        let events: Vec<(&str, &str)> = t
+            .iter()
+            .map(|t| (t["path"].as_str().unwrap(), t["event"].as_str().unwrap()))
+            .collect();
+        assert_eq!(
+            events,
+            [("down", "start"), ("up", "stop")],
+            "{f_n} N: {t:?}"
+        );
+        for t in &t {
+            let (rest, turning) = if t["event"] == "start" {
+                (f64_of(t, "from_amplitude_m"), f64_of(t, "to_amplitude_m"))
+            } else {
+                (f64_of(t, "to_amplitude_m"), f64_of(t, "from_amplitude_m"))
+            };
+            eprintln!(
+                "{f_n} N {} {}: {} -> {} Hz, at rest {rest:.5e} m, turning {turning:.5e} m; A*/F in [{:.4e}, {:.4e}] m/N",
+                t["path"], t["event"], t["from_hz"], t["to_hz"], rest / f_n, turning / f_n
+            );
+            lowest = lowest.max(rest / f_n);
+            highest = highest.min(turning / f_n);
+        }
+    }
+    eprintln!("A*/F common to every bracket: [{lowest:.4e}, {highest:.4e}] m/N");
+    assert!(
+        lowest < highest,
+        "no A*/F common to every preload's brackets"
+    );
+    // At rest on the way down (48 to 47.5 kHz: above every start), the
+    // amplitude is the same at every preload: in stick the preload adds
+    // only a static compression to a linear problem. (On the way back up
+    // the stick that ends the slip locks in a shear strain that depends on
+    // where the rotor stopped: there they differ by up to 4e-5.)
+    let at = |chain: u64, path: &str, f: f64| {
+        points
+            .iter()
+            .find(|p| {
+                p["chain"].as_u64() == Some(chain)
+                    && p["path"] == path
+                    && p["inputs"][1][1].as_f64() == Some(f)
+            })
+            .unwrap()
+    };
+    let mut worst_rest: f64 = 0.0;
+    for f in [48000.0, 47750.0, 47500.0] {
+        let a0 = f64_of(at(0, "down", f), "operating_amplitude_m");
+        for chain in [1, 2] {
+            let p = at(chain, "down", f);
+            assert!(f64_of(p, "speed_rpm").abs() < 1e-3, "{p}");
+            worst_rest = worst_rest.max((f64_of(p, "operating_amplitude_m") / a0 - 1.0).abs());
+        }
+    }
+    eprintln!("at rest, largest relative amplitude difference between preloads: {worst_rest:.2e}");
+    assert!(worst_rest < REST_AMPLITUDE_TOLERANCE, "{worst_rest}");
+    // Twice the voltage and twice the preload: twice the 150 N chain.
+    let dir = out("start-threshold-scaled");
+    let file = dir.with_extension("toml");
+    std::fs::write(
+        &file,
+        format!(
+            "base = \"{ROOT}/scenarios/usr60-start-threshold.toml\"\nengine = \"transient\"\nprotocol = \"resonance_sweep\"\nstart_s = 3e-3\nsettle_s = 2.5e-3\naverage_s = 1e-3\n[set]\nvoltage_v = 340.0\npreload_n = 300.0\n[[sweep]]\nparameter = \"frequency_hz\"\nfrom = 48000.0\nto = 45500.0\npoints = 11\n"
+        ),
+    )
+    .unwrap();
+    let (code, o, e) = usm(&[
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{o}\n{e}");
+    let scaled: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let sp = scaled["points"].as_array().unwrap();
+    let base: Vec<&Value> = points
+        .iter()
+        .filter(|p| p["chain"].as_u64() == Some(1))
+        .collect();
+    assert_eq!(sp.len(), base.len());
+    let top_speed = base
+        .iter()
+        .map(|p| f64_of(p, "speed_rpm").abs())
+        .fold(0.0, f64::max);
+    let (mut worst_a, mut worst_v): (f64, f64) = (0.0, 0.0);
+    for (p2, p1) in sp.iter().zip(&base) {
+        assert_eq!(p2["inputs"][0][1], p1["inputs"][1][1]);
+        assert_eq!(p2["path"], p1["path"]);
+        let (a1, a2) = (
+            f64_of(p1, "operating_amplitude_m"),
+            f64_of(p2, "operating_amplitude_m"),
+        );
+        worst_a = worst_a.max((a2 / (2.0 * a1) - 1.0).abs());
+        let (v1, v2) = (f64_of(p1, "speed_rpm"), f64_of(p2, "speed_rpm"));
+        worst_v = worst_v.max((v2 - 2.0 * v1).abs() / (2.0 * top_speed));
+    }
+    eprintln!(
+        "(2V, 2F) against (V, F): amplitude ratio within {worst_a:.2e} of 2, speed within {worst_v:.2e} of twice (re the largest speed {top_speed:.3} rpm)"
+    );
+    assert!(
+        worst_a < SCALING_TOLERANCE && worst_v < SCALING_TOLERANCE,
+        "{worst_a} {worst_v}"
+    );
+    let steps = |r: &Value| -> Vec<(f64, f64, String)> {
+        transitions(r)
+            .iter()
+            .map(|t| {
+                (
+                    f64_of(t, "from_hz"),
+                    f64_of(t, "to_hz"),
+                    t["event"].to_string(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(steps(&scaled["resonance"]), steps(&chains[1]["resonance"]));
+}

@@ -426,6 +426,30 @@ fn bad_study_inputs_name_the_field() {
             format!("engine = \"steady\"\n[set]\nmass = 3.0\n{sweep}"),
             "set.mass = 3: \"mass\": must be one of",
         ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"friction_law\"\nvalues = [\"smoothed\", \"teflon\"]\n".into(),
+            "sweep[0].values[1] = \"teflon\": must be one of \"coulomb\", \"smoothed\", \"slip\"",
+        ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"friction_law\"\nvalues = [0.2]\n".into(),
+            "sweep[0].values[0] = 0.2: must be one of \"coulomb\"",
+        ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"torque_nm\"\nvalues = [\"high\"]\n".into(),
+            "sweep[0].values[0] = \"high\": must be a finite number",
+        ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"friction_law\"\nfrom = 0.0\nto = 1.0\npoints = 2\n".into(),
+            "sweep[0] (friction_law): must give values = [...], names of laws (coulomb, smoothed, slip)",
+        ),
+        (
+            format!("engine = \"transient\"\n[set]\nfriction_law = \"ice\"\n{sweep}"),
+            "set.friction_law = ice: must be one of \"coulomb\", \"smoothed\", \"slip\"",
+        ),
+        (
+            format!("engine = \"transient\"\n[set]\npreload_n = \"heavy\"\n{sweep}"),
+            "set.preload_n = heavy: must be a number (only friction_law takes a name)",
+        ),
     ];
     for (k, (body, needle)) in cases.iter().enumerate() {
         let file = study(&dir, &format!("bad{k}.toml"), body);
@@ -522,8 +546,7 @@ fn speed_cycle_warm_starts_each_point_from_the_previous_end() {
     );
     assert_eq!(code, 0, "{stdout}{err}");
     assert!(
-        stdout.contains("speed_cycle: the 3 points run one after another")
-            && stdout.contains("--jobs 2 is not used"),
+        stdout.contains("speed_cycle: 1 chain of 3 points; a chain's points run one after another"),
         "{stdout}"
     );
     let s = summary(&out);
@@ -670,7 +693,23 @@ fn bad_speed_cycle_inputs_name_the_key() {
         ),
         (
             "engine = \"transient\"\nprotocol = \"speed_cycle\"\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n".into(),
-            "protocol = \"speed_cycle\": must be used with exactly one [[sweep]], of speed_rpm (swept: [voltage_v])",
+            "protocol = \"speed_cycle\": must be used with a [[sweep]] of speed_rpm (swept: [voltage_v])",
+        ),
+        (
+            "engine = \"transient\"\nprotocol = \"speed_cycle\"\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [300.0, 100.0, 200.0]\n".into(),
+            "sweep[0].values[2] = 200: must be below the value before it (100): speed_cycle's values run one way",
+        ),
+        (
+            format!("engine = \"transient\"\nprotocol = \"speed_cycle\"\n{speeds}[[sweep]]\nparameter = \"torque_nm\"\nvalues = [0.1]\n"),
+            "sweep: speed_rpm and torque_nm are both swept",
+        ),
+        (
+            format!("engine = \"transient\"\nprotocol = \"speed_cycle\"\n{speeds}[[sweep]]\nparameter = \"duration_s\"\nvalues = [1e-3]\n"),
+            "sweep[1].parameter = \"duration_s\": must be a family parameter other than duration_s and torque_nm with protocol = \"speed_cycle\"",
+        ),
+        (
+            format!("engine = \"transient\"\nprotocol = \"speed_cycle\"\nstart_speed_rpm = 1.0\n{speeds}"),
+            "start_speed_rpm = 1: must be given only with protocol = \"resonance_sweep\" (protocol = \"speed_cycle\")",
         ),
         (
             format!("engine = \"transient\"\nprotocol = \"speed_cycle\"\nsettle_s = -1e-3\n{speeds}"),
@@ -685,5 +724,139 @@ fn bad_speed_cycle_inputs_name_the_key() {
         assert!(err.contains(needle), "{body}: {err}\nwanted {needle}");
         assert!(err.contains(&format!("bad{k}.toml")), "{err}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A speed cycle over a family of two voltages, its speeds ascending: two
+/// chains of three points (100 rpm up to 300 and back down), run in
+/// parallel. Each chain gives, to the bit, what the same cycle gives as a
+/// study of its own (the chains share nothing), and the same keys.
+#[test]
+fn cycle_families_are_parallel_chains_equal_to_their_own_cycles() {
+    let dir = tmp("cycle-family");
+    let speeds = "[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [100.0, 300.0]\n";
+    let head =
+        "engine = \"transient\"\nprotocol = \"speed_cycle\"\nsettle_s = 2e-4\naverage_s = 1e-4\n";
+    let family = study(
+        &dir,
+        "family.toml",
+        &format!("{head}[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0, 400.0]\n{speeds}"),
+    );
+    let out = dir.join("family");
+    let (code, stdout, err) = study_timed("2 chains of 3 points", &family, "2", &out);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(
+        stdout.contains("speed_cycle: 2 chains of 3 points"),
+        "{stdout}"
+    );
+    let s = summary(&out);
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(points.len(), 6);
+    // Ascending speeds: up first, then back down without repeating 300.
+    let want = [(100.0, "up"), (300.0, "up"), (100.0, "down")];
+    for (k, p) in points.iter().enumerate() {
+        let (speed, path) = want[k % 3];
+        let voltage = if k < 3 { 300.0 } else { 400.0 };
+        assert_eq!(p["chain"].as_u64(), Some((k / 3) as u64), "{p}");
+        assert_eq!(p["path"], path, "{p}");
+        assert_eq!(p["inputs"][0][0], "voltage_v");
+        assert_eq!(p["inputs"][0][1].as_f64(), Some(voltage));
+        assert_eq!(p["inputs"][1][1].as_f64(), Some(speed));
+        assert_eq!(p["status"], "ok", "{p}");
+    }
+    // One summary per chain; the top-level ones belong to single cycles.
+    assert!(s.get("hysteresis").is_none(), "{s}");
+    let chains = s["chains"].as_array().unwrap();
+    assert_eq!(chains.len(), 2);
+    for (c, chain) in chains.iter().enumerate() {
+        let pair = &chain["hysteresis"]["pairs"][0];
+        assert_eq!(num(pair, "speed_rpm"), 100.0);
+        assert_eq!(num(pair, "torque_up_nm"), num(&points[3 * c], "torque_nm"));
+        assert_eq!(
+            num(pair, "torque_down_nm"),
+            num(&points[3 * c + 2], "torque_nm")
+        );
+    }
+    // The 400 V chain alone, as its own study.
+    let single = study(
+        &dir,
+        "single.toml",
+        &format!("{head}[set]\nvoltage_v = 400.0\n{speeds}"),
+    );
+    let out1 = dir.join("single");
+    let (code, stdout, err) = study_timed("the 400 V chain alone", &single, "1", &out1);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let alone = summary(&out1);
+    let alone = alone["points"].as_array().unwrap();
+    assert_eq!(alone.len(), 3);
+    for (a, f) in alone.iter().zip(&points[3..]) {
+        assert_eq!(a["key"], f["key"], "the same resolved scenario");
+        for field in [
+            "speed_rpm",
+            "torque_nm",
+            "torque_std_nm",
+            "operating_amplitude_m",
+            "input_power_w",
+        ] {
+            assert_eq!(a[field].as_f64(), f[field].as_f64(), "{field}");
+        }
+    }
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        csv.starts_with("index,key,path,chain,voltage_v,speed_rpm,status,"),
+        "{csv}"
+    );
+    assert!(csv.contains("# chain 1: voltage_v=400\n"), "{csv}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A friction-law family: the sweep's values are the laws' names, the
+/// resolved scenario of each point has that law, and it is the same point
+/// (the same key, so the same numbers) as a study setting the law in
+/// `[set]`. The laws give different motors from the same start.
+#[test]
+fn friction_law_family_sets_the_law_of_each_point() {
+    let dir = tmp("law-family");
+    let head = "engine = \"transient\"\n[set]\nduration_s = 1e-4\n";
+    let family = study(
+        &dir,
+        "family.toml",
+        &format!(
+            "{head}[[sweep]]\nparameter = \"friction_law\"\nvalues = [\"coulomb\", \"slip\"]\n"
+        ),
+    );
+    let out = dir.join("family");
+    let (code, stdout, err) = study_timed("2 laws, 0.1 ms each", &family, "2", &out);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(stdout.contains("friction_law=slip"), "{stdout}");
+    let s = summary(&out);
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(
+        points[0]["inputs"][0],
+        serde_json::json!(["friction_law", "coulomb"])
+    );
+    assert_eq!(
+        points[1]["inputs"][0],
+        serde_json::json!(["friction_law", "slip"])
+    );
+    for (p, law) in points.iter().zip(["coulomb", "slip"]) {
+        let key = p["key"].as_str().unwrap();
+        let toml = std::fs::read_to_string(out.join("points").join(format!("{key}.toml"))).unwrap();
+        let sc: toml::Table = toml.parse().unwrap();
+        assert_eq!(sc["friction"]["law"].as_str(), Some(law), "{toml}");
+    }
+    let (t0, t1) = (num(&points[0], "torque_nm"), num(&points[1], "torque_nm"));
+    assert!(t0 != t1, "the laws gave the same torque {t0}");
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(csv.contains(",slip,ok,"), "{csv}");
+    let single = study(
+        &dir,
+        "single.toml",
+        "engine = \"transient\"\n[set]\nduration_s = 1e-4\nfriction_law = \"slip\"\n[[sweep]]\nparameter = \"duration_s\"\nvalues = [1e-4]\n",
+    );
+    let out1 = dir.join("single");
+    let (code, stdout, err) = study_timed("the slip law set", &single, "1", &out1);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert_eq!(summary(&out1)["points"][0]["key"], points[1]["key"]);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,7 +1,7 @@
 //! Every shipped study file (`scenarios/study-*.toml`) resolves from a clean
 //! clone: its base is found, every point validates, the grid has the
-//! product of the sweeps' lengths (a cycle 2n - 1 points: down, then up
-//! without repeating the lowest) and every point has its own key.
+//! product of the sweeps' lengths (a cycle 2n - 1 points per chain: down,
+//! then up without repeating the lowest) and every point has its own key.
 
 use usm::study::Study;
 
@@ -22,7 +22,22 @@ fn shipped_study_files_resolve() {
     for f in &files {
         let s = Study::from_file(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         let n: usize = s.sweeps.iter().map(|w| w.values.len()).product();
-        let expected = if s.cycle.is_some() { 2 * n - 1 } else { n };
+        // A cycle: one chain per combination of the other sweeps, each
+        // 2m - 1 points for the m values of the cycle's sweep.
+        let expected = match s.protocol.cycle_parameter() {
+            Some(c) => {
+                let m = s
+                    .sweeps
+                    .iter()
+                    .find(|w| w.parameter == c)
+                    .unwrap()
+                    .values
+                    .len();
+                assert_eq!(s.chains.len(), n / m, "{}", f.display());
+                n / m * (2 * m - 1)
+            }
+            None => n,
+        };
         assert_eq!(s.points.len(), expected, "{}", f.display());
         let mut keys: Vec<&str> = s.points.iter().map(|p| p.key.as_str()).collect();
         keys.sort();

@@ -118,6 +118,51 @@ fn steady_speed_rpm(torque_nm: f64) -> f64 {
     num(&v, "speed_rpm")
 }
 
+/// The mean speed of the one-wavelength motor under zero load torque at
+/// 41 kHz (the base's start-up, then 10 ms: settled to 4e-5 rpm between
+/// the last two half milliseconds), over its last 0.5 ms.
+fn transient_no_load_speed_rpm(dir: &Path) -> f64 {
+    let mut t = read_toml(Path::new(&one_wave()));
+    let schedule = t["schedule"].as_array_mut().unwrap();
+    schedule.retain(|e| e["quantity"].as_str() != Some("load_torque_nm"));
+    for e in schedule.iter_mut() {
+        if e["quantity"].as_str() == Some("frequency_hz") {
+            e.as_table_mut()
+                .unwrap()
+                .insert("value".into(), toml::Value::Float(FREQUENCY_HZ));
+        }
+    }
+    let load = t["load"].as_table_mut().unwrap();
+    assert_eq!(load["mode"].as_str(), Some("torque"));
+    load.insert("torque_nm".into(), toml::Value::Float(0.0));
+    let end = 1e-2;
+    t["simulation"]
+        .as_table_mut()
+        .unwrap()
+        .insert("duration_s".into(), toml::Value::Float(end));
+    let file = dir.join("no-load-torque.toml");
+    write_toml(&file, &t);
+    let mcap = dir.join("no-load-torque.mcap");
+    usm_ok(
+        "the no-load transient (10 ms)",
+        &[
+            "run",
+            file.to_str().unwrap(),
+            "-o",
+            mcap.to_str().unwrap(),
+            "--quiet",
+        ],
+    );
+    let a = analyze(&mcap, end - 5e-4, end);
+    let b = analyze(&mcap, end - 1e-3, end - 5e-4);
+    let (v, v_before) = (num(&a, "mean_speed_rpm"), num(&b, "mean_speed_rpm"));
+    assert!(
+        (v - v_before).abs() < 1e-3,
+        "not settled: {v_before} -> {v} rpm"
+    );
+    v
+}
+
 fn read_toml(path: &Path) -> toml::Table {
     std::fs::read_to_string(path).unwrap().parse().unwrap()
 }
@@ -178,11 +223,18 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
     let dir = tmp("cycle");
     let n0 = steady_speed_rpm(0.0);
     eprintln!("steady no-load speed at {FREQUENCY_HZ} Hz: {n0:.4} rpm");
-    // Dragging (30 rpm above the no-load speed), the no-load speed itself,
-    // then down through the operation quadrant to 100 rpm (0.53 N m; settled
-    // at 50 rpm the wave collapses onto the rig-driven low-amplitude branch,
-    // 0.57 um and -0.58 N m).
-    let speeds = [n0 + 30.0, n0, n0 - 30.0, 200.0, 100.0];
+    let nt = transient_no_load_speed_rpm(&dir);
+    eprintln!(
+        "transient no-load speed (64 layer points): {nt:.4} rpm ({:+.3} % from the steady one)",
+        100.0 * (nt - n0) / n0
+    );
+    assert!(nt < n0 && nt > n0 - 30.0, "{nt} against {n0}");
+    // Dragging (30 rpm above the no-load speed), the steady engine's
+    // no-load speed, the transient's own (the same discrete motor run
+    // under zero load torque), then down through the operation quadrant to
+    // 100 rpm (0.53 N m; settled at 50 rpm the wave collapses onto the
+    // rig-driven low-amplitude branch, 0.57 um and -0.58 N m).
+    let speeds = [n0 + 30.0, n0, nt, n0 - 30.0, 200.0, 100.0];
     let list: Vec<String> = speeds.iter().map(|v| format!("{v:?}")).collect();
     let file = study(
         &dir,
@@ -194,7 +246,7 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
     );
     let out = dir.join("out");
     usm_ok(
-        "the 9-point cycle (33.5 ms of motor time)",
+        "the 11-point cycle (40.5 ms of motor time)",
         &["study", &file, "--out", out.to_str().unwrap(), "--quiet"],
     );
     let s = summary(&out);
@@ -244,16 +296,34 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
         );
     }
     assert!(torque(&down[0]) < 0.0, "dragging: {}", down[0]);
-    assert!(down[2..].iter().all(|p| torque(p) > 0.0));
+    assert!(down[3..].iter().all(|p| torque(p) > 0.0));
 
-    // (a) Zero torque at the no-load speed. The cycle has the no-load speed
-    // as a point of its own (linear interpolation between its neighbours at
-    // +-30 rpm, printed, differs by the curvature: measured -0.0096 against
-    // -0.0115 N m).
+    // (a) Zero torque at the no-load speed, literally: at the speed the
+    // same discrete motor turns at under zero load, the cycle's torque is
+    // zero within its standard deviation in the window, on both paths (a
+    // steady state of the torque-controlled motor is one of the
+    // speed-controlled motor at its speed). Measured: -1.9e-5 N m against
+    // a std of 5e-4 N m in a cold run at that speed.
+    let up_nt = points
+        .iter()
+        .find(|p| p["path"] == "up" && num(p, "speed_rpm") == nt)
+        .unwrap();
+    for p in [&down[2], up_nt] {
+        let (t, sd) = (torque(p), num(p, "torque_std_nm"));
+        eprintln!(
+            "{} at the transient no-load speed {nt:.4} rpm: torque {t:+.3e} N m, std {sd:.2e} N m",
+            p["path"]
+        );
+        assert!(t.abs() < sd, "torque {t} at the no-load speed, std {sd}");
+    }
+    // At the steady engine's no-load speed the torque is the contact
+    // layer's discretization error (linear interpolation between the
+    // neighbours at +-30 rpm, printed, differs by the curvature: measured
+    // -0.0096 against -0.0115 N m).
     let t64 = torque(&down[1]);
     let std64 = num(&down[1], "torque_std_nm");
-    let interpolated = 0.5 * (torque(&down[0]) + torque(&down[2]));
-    let crossing = n0 + 30.0 * t64 / (torque(&down[2]) - t64);
+    let interpolated = 0.5 * (torque(&down[0]) + torque(&down[3]));
+    let crossing = n0 + 30.0 * t64 / (torque(&down[3]) - t64);
     eprintln!(
         "torque at the no-load speed, 64 points: {t64:+.6} N m (std {std64:.2e}), interpolated from +-30 rpm {interpolated:+.6} N m; the cycle's zero crossing at {crossing:.3} rpm ({:+.3} %)",
         100.0 * (crossing - n0) / n0
@@ -312,11 +382,10 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
     );
 
     // (c) The mirror: the same cycle at phase 180 degrees with the speeds
-    // negated, point by point from the same states mirrored. The speed
-    // cycle takes its speeds from high to low, so the mirrored cycle
-    // (-363.6 up to -100 rpm) cannot be given to `usm study`, and a cycle
-    // from -50 rpm down starts near stall, where the start-up lands
-    // on the low-amplitude branch (measured: 0.51 um at -50 rpm). So the
+    // negated, point by point from the same states mirrored. `usm study`
+    // would run the mirrored cycle as an ascending one (-363.6 up to
+    // -100 rpm), but `phase_deg` alone does not mirror the start (the
+    // drive's initial phase, `start_phase_deg`, must turn too). So the
     // down path's own resolved scenarios are mirrored and chained by hand,
     // each warm-started from the previous one's end as the study does
     // (`usm run points/<key>.toml --from PREVIOUS.mcap`).

@@ -6,6 +6,33 @@ use plotters::prelude::*;
 
 use crate::record::read_messages;
 
+/// Draws one figure into `STEM.svg` and `STEM.png` (900 x 480): `$draw` is
+/// evaluated with `$root` bound to each backend's drawing area and returns
+/// a `Result`; a failure becomes a `CliError::Runtime` naming the file.
+/// Evaluates to the two paths.
+macro_rules! svg_and_png {
+    ($stem:expr, |$root:ident| $draw:expr) => {{
+        let stem: &std::path::Path = $stem;
+        let mut written: Vec<std::path::PathBuf> = Vec::with_capacity(2);
+        for ext in ["svg", "png"] {
+            let path = std::path::PathBuf::from(format!("{}.{ext}", stem.display()));
+            let r = if ext == "svg" {
+                let $root = SVGBackend::new(&path, (900, 480)).into_drawing_area();
+                $draw
+            } else {
+                let $root = BitMapBackend::new(&path, (900, 480)).into_drawing_area();
+                $draw
+            };
+            r.map_err(|e| {
+                super::CliError::Runtime(format!("cannot draw {}: {e}", path.display()))
+            })?;
+            written.push(path);
+        }
+        written
+    }};
+}
+pub(crate) use svg_and_png;
+
 /// One figure: a title, axis labels and named series `(x, y)`.
 #[derive(Clone)]
 struct Figure {

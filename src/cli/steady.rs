@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use plotters::prelude::*;
 
+use super::plot::svg_and_png;
 use super::CliError;
 use crate::model::Model;
 use crate::scenario::Scenario;
@@ -808,28 +809,15 @@ fn plot_branch(
     let mut written = Vec::new();
     for (file, title, xl, yl, data, axes) in figs {
         let refs: Vec<&Reference> = references.iter().filter(|r| r.axes == axes).collect();
-        let svg = dir.join(format!("{file}.svg"));
-        draw(
-            SVGBackend::new(&svg, (900, 480)).into_drawing_area(),
+        let stem = dir.join(file);
+        written.extend(svg_and_png!(&stem, |root| draw(
+            root,
             (title, xl, yl),
             &data,
             &marks,
             stable,
-            &refs,
-        )
-        .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", svg.display())))?;
-        written.push(svg);
-        let png = dir.join(format!("{file}.png"));
-        draw(
-            BitMapBackend::new(&png, (900, 480)).into_drawing_area(),
-            (title, xl, yl),
-            &data,
-            &marks,
-            stable,
-            &refs,
-        )
-        .map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", png.display())))?;
-        written.push(png);
+            &refs
+        )));
     }
     Ok(written)
 }

@@ -7,6 +7,7 @@ use clap::Args;
 use plotters::prelude::*;
 use rayon::prelude::*;
 
+use super::plot::svg_and_png;
 use super::CliError;
 use crate::study::{Engine, PointFile, PointResult, Protocol, Study, StudyPoint, Summary};
 
@@ -223,49 +224,25 @@ fn run_all(
         });
     };
     let results: Vec<Result<PointFile, CliError>> = if study.cycle.is_some() {
+        let chains = study.chains.len();
         bar.suspend(|| {
             println!(
-                "{}: the {n} points run one after another, each warm-started from the previous one's end (--jobs {jobs} is not used for them)",
-                study.protocol.name()
+                "{}: {chains} chain{} of {} points; a chain's points run one after another, each warm-started from the previous one's end; the chains run {jobs} at a time",
+                study.protocol.name(),
+                if chains == 1 { "" } else { "s" },
+                study.chains.first().map_or(0, |c| c.points.len())
             )
         });
-        let mut results: Vec<Result<PointFile, CliError>> = Vec::with_capacity(n);
-        for p in &study.points {
-            let before_failed = p.warm_from.and_then(|k| match &results[k] {
-                Ok(f) if f.result.status == "ok" => None,
-                _ => Some(k),
-            });
-            let r = match before_failed {
-                // Not run and not stored: its start is missing, not its result.
-                Some(k) => Ok((
-                    PointFile {
-                        usm_version: env!("CARGO_PKG_VERSION").into(),
-                        engine: study.engine,
-                        wall_s: 0.0,
-                        result: PointResult::failed(
-                            p,
-                            format!("not run: it warm-starts from point {k}, which failed"),
-                        ),
-                        scenario_toml: p.toml.clone(),
-                    },
-                    false,
-                )),
-                None => point(study, p, out),
-            };
-            report(p, &r);
-            // A point that cannot start is a failed row; the cycle stops there.
-            results.push(Ok(match r {
-                Ok((f, _)) => f,
-                Err(CliError::Input(e) | CliError::Runtime(e)) => PointFile {
-                    usm_version: env!("CARGO_PKG_VERSION").into(),
-                    engine: study.engine,
-                    wall_s: 0.0,
-                    result: PointResult::failed(p, e),
-                    scenario_toml: p.toml.clone(),
-                },
-            }));
-        }
-        results
+        let per_chain: Vec<Vec<(usize, PointFile)>> = pool.install(|| {
+            study
+                .chains
+                .par_iter()
+                .map(|c| run_chain(study, c, out, &report))
+                .collect()
+        });
+        let mut all: Vec<(usize, PointFile)> = per_chain.into_iter().flatten().collect();
+        all.sort_by_key(|(i, _)| *i);
+        all.into_iter().map(|(_, f)| Ok(f)).collect()
     } else {
         pool.install(|| {
             study
@@ -292,6 +269,61 @@ fn run_all(
     let rows: Vec<PointResult> = files.into_iter().map(|f| f.result).collect();
     write_summary(study, out, rows.clone(), Vec::new())?;
     Ok((rows, timing))
+}
+
+/// What a finished point prints (its line and the progress bar).
+type Report<'a> = dyn Fn(&StudyPoint, &Result<(PointFile, bool), CliError>) + Sync + 'a;
+
+/// One chain of a cycle, point after point: a point whose predecessor
+/// failed is a failed row without running.
+fn run_chain(
+    study: &Study,
+    chain: &crate::study::Chain,
+    out: &Path,
+    report: &Report<'_>,
+) -> Vec<(usize, PointFile)> {
+    let mut results: Vec<(usize, PointFile)> = Vec::with_capacity(chain.points.len());
+    for p in chain.points.iter().map(|&i| &study.points[i]) {
+        let before_failed = p
+            .warm_from
+            .and_then(|k| match results.iter().find(|(i, _)| *i == k) {
+                Some((_, f)) if f.result.status == "ok" => None,
+                _ => Some(k),
+            });
+        let r = match before_failed {
+            // Not run and not stored: its start is missing, not its result.
+            Some(k) => Ok((
+                PointFile {
+                    usm_version: env!("CARGO_PKG_VERSION").into(),
+                    engine: study.engine,
+                    wall_s: 0.0,
+                    result: PointResult::failed(
+                        p,
+                        format!("not run: it warm-starts from point {k}, which failed"),
+                    ),
+                    scenario_toml: p.toml.clone(),
+                },
+                false,
+            )),
+            None => point(study, p, out),
+        };
+        report(p, &r);
+        // A point that cannot start is a failed row; the cycle stops there.
+        results.push((
+            p.index,
+            match r {
+                Ok((f, _)) => f,
+                Err(CliError::Input(e) | CliError::Runtime(e)) => PointFile {
+                    usm_version: env!("CARGO_PKG_VERSION").into(),
+                    engine: study.engine,
+                    wall_s: 0.0,
+                    result: PointResult::failed(p, e),
+                    scenario_toml: p.toml.clone(),
+                },
+            },
+        ));
+    }
+    results
 }
 
 /// CPU time of this process, all threads (s), from /proc.
@@ -451,10 +483,41 @@ fn write_summary(
         usm_version: env!("CARGO_PKG_VERSION").into(),
         hysteresis: crate::study::hysteresis(study, &rows),
         resonance: crate::study::resonance_summary(study, &rows),
+        chains: if study.chains.len() > 1 {
+            crate::study::chain_summaries(study, &rows)
+        } else {
+            Vec::new()
+        },
         points: rows,
         missing,
     };
-    if let Some(h) = &summary.hysteresis {
+    for c in crate::study::chain_summaries(study, &summary.points) {
+        let label = study.chains[c.chain].label();
+        if !label.is_empty() {
+            println!("chain {}: {label}", c.chain);
+        }
+        print_chain(&c);
+    }
+    let json = out.join("summary.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&summary).expect("serialises"),
+    )
+    .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", json.display())))?;
+    let plots = plot(study, &summary.points, &out.join("plots"))?;
+    println!(
+        "wrote {}, {} and {} plots in {}",
+        csv.display(),
+        json.display(),
+        plots,
+        out.join("plots").display()
+    );
+    Ok(())
+}
+
+/// A chain's hysteresis, peaks, jumps and rotor start and stop, printed.
+fn print_chain(c: &crate::study::ChainSummary) {
+    if let Some(h) = &c.hysteresis {
         for p in &h.pairs {
             println!(
                 "hysteresis at {} rpm: torque down {:.5} N m, up {:.5} N m, up - down {:+.5} N m",
@@ -465,7 +528,7 @@ fn write_summary(
             println!("largest |torque(up) - torque(down)|: {d:.5} N m at {v} rpm");
         }
     }
-    if let Some(r) = &summary.resonance {
+    if let Some(r) = &c.resonance {
         for p in [&r.down, &r.up].into_iter().flatten() {
             println!(
                 "{} path: peak {:.2} Hz, {:.4e} m{}; steepest step {} -> {} Hz (ratio {})",
@@ -492,22 +555,21 @@ fn write_summary(
                 }
             );
         }
+        for t in &r.transitions {
+            println!(
+                "{} path: the rotor {}s between {} Hz ({:.4e} m, {:.3} rpm) and {} Hz ({:.4e} m, {:.3} rpm) (turning above {} rpm)",
+                t.path,
+                t.event,
+                t.from_hz,
+                t.from_amplitude_m,
+                t.from_speed_rpm,
+                t.to_hz,
+                t.to_amplitude_m,
+                t.to_speed_rpm,
+                r.start_speed_rpm
+            );
+        }
     }
-    let json = out.join("summary.json");
-    std::fs::write(
-        &json,
-        serde_json::to_string_pretty(&summary).expect("serialises"),
-    )
-    .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", json.display())))?;
-    let plots = plot(study, &summary.points, &out.join("plots"))?;
-    println!(
-        "wrote {}, {} and {} plots in {}",
-        csv.display(),
-        json.display(),
-        plots,
-        out.join("plots").display()
-    );
-    Ok(())
 }
 
 /// Slurm `--time` as D-HH:MM:SS from seconds.
@@ -686,7 +748,7 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
             .map(|(l, g)| {
                 let mut pts: Vec<(f64, f64)> = g
                     .iter()
-                    .filter_map(|r| Some((r.inputs[primary].1, f(r)?)))
+                    .filter_map(|r| Some((r.inputs[primary].1.as_f64()?, f(r)?)))
                     .filter(|(x, y)| x.is_finite() && y.is_finite())
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -698,28 +760,12 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
             continue;
         }
         let title = format!("{}: {stem} against {pname}", study.name);
-        for ext in ["svg", "png"] {
-            let path = dir.join(format!("{stem}-vs-{pname}.{ext}"));
-            let r = if ext == "svg" {
-                draw(
-                    SVGBackend::new(&path, (900, 480)).into_drawing_area(),
-                    &title,
-                    &parameter_label(&pname),
-                    y_label,
-                    &series,
-                )
-            } else {
-                draw(
-                    BitMapBackend::new(&path, (900, 480)).into_drawing_area(),
-                    &title,
-                    &parameter_label(&pname),
-                    y_label,
-                    &series,
-                )
-            };
-            r.map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", path.display())))?;
-            written += 1;
-        }
+        let stem_path = dir.join(format!("{stem}-vs-{pname}"));
+        let x_label = parameter_label(&pname);
+        written += svg_and_png!(&stem_path, |root| draw(
+            root, &title, &x_label, y_label, &series
+        ))
+        .len();
     }
     Ok(written)
 }
@@ -749,8 +795,14 @@ where
     super::plot::finish_chart(&mut chart, &root, legend)
 }
 
-/// One path of the speed cycle: (speed, value, std) in the cycle's order.
-type CyclePath = (String, Vec<(f64, f64, Option<f64>)>);
+/// One path of a cycle: its legend, colour, whether it is the way out
+/// (filled marks) and its (x, value, std) in the cycle's order.
+struct CyclePath {
+    label: String,
+    color: RGBAColor,
+    out: bool,
+    points: Vec<(f64, f64, Option<f64>)>,
+}
 
 /// speed_cycle's figures: torque (with its std as error bars), operating
 /// amplitude and efficiency against the measured speed, the down path and
@@ -761,7 +813,7 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
     // The speed cycle against the measured speed, the resonance sweep
     // against the drive frequency.
     let x_of: fn(&PointResult) -> Option<f64> = if resonance {
-        |r| Some(r.inputs[0].1)
+        |r| crate::study::input(&r.inputs, "frequency_hz")
     } else {
         |r| r.speed_rpm
     };
@@ -799,29 +851,57 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
         ]
     };
     let ok: Vec<&PointResult> = rows.iter().filter(|r| r.status == "ok").collect();
+    let families = study.chains.len() > 1;
     let mut written = 0;
     for (stem, y_label, f) in ys {
-        let along = |path: &str| -> Vec<(f64, f64, Option<f64>)> {
-            ok.iter()
-                .filter(|r| r.path.as_deref() == Some(path))
-                .filter_map(|r| {
-                    let (y, e) = f(r)?;
-                    Some((x_of(r)?, y, e))
-                })
-                .filter(|(x, y, _)| x.is_finite() && y.is_finite())
-                .collect()
-        };
-        let down = along("down");
-        let mut up = along("up");
-        if !up.is_empty() {
-            if let Some(&last) = down.last() {
-                up.insert(0, last);
+        let mut series: Vec<CyclePath> = Vec::new();
+        for c in &study.chains {
+            let along = |path: &str| -> Vec<(f64, f64, Option<f64>)> {
+                ok.iter()
+                    .filter(|r| r.chain == Some(c.index) && r.path.as_deref() == Some(path))
+                    .filter_map(|r| {
+                        let (y, e) = f(r)?;
+                        Some((x_of(r)?, y, e))
+                    })
+                    .filter(|(x, y, _)| x.is_finite() && y.is_finite())
+                    .collect()
+            };
+            let first = c
+                .points
+                .first()
+                .and_then(|&i| study.points[i].path.clone())
+                .unwrap_or_else(|| "down".into());
+            let second = if first == "down" { "up" } else { "down" };
+            let way_out = along(&first);
+            let mut back = along(second);
+            if !back.is_empty() {
+                if let Some(&last) = way_out.last() {
+                    back.insert(0, last);
+                }
+            }
+            for (path, pts, out) in [(first.as_str(), way_out, true), (second, back, false)] {
+                if pts.is_empty() {
+                    continue;
+                }
+                let (label, color) = if families {
+                    (
+                        format!("{} {path}", c.label()),
+                        Palette99::pick(c.index).to_rgba(),
+                    )
+                } else {
+                    (
+                        path.to_string(),
+                        if path == "down" { BLUE } else { RED }.to_rgba(),
+                    )
+                };
+                series.push(CyclePath {
+                    label,
+                    color,
+                    out,
+                    points: pts,
+                });
             }
         }
-        let series: Vec<CyclePath> = [("down".to_string(), down), ("up".to_string(), up)]
-            .into_iter()
-            .filter(|(_, p)| !p.is_empty())
-            .collect();
         if series.is_empty() {
             continue;
         }
@@ -830,30 +910,72 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
             study.name,
             if resonance { "frequency" } else { "speed" }
         );
-        for ext in ["svg", "png"] {
-            let path = dir.join(format!("{stem}-vs-{xname}.{ext}"));
-            let r = if ext == "svg" {
-                draw_cycle(
-                    SVGBackend::new(&path, (900, 480)).into_drawing_area(),
-                    &title,
-                    xname,
-                    y_label,
-                    &series,
-                )
-            } else {
-                draw_cycle(
-                    BitMapBackend::new(&path, (900, 480)).into_drawing_area(),
-                    &title,
-                    xname,
-                    y_label,
-                    &series,
-                )
-            };
-            r.map_err(|e| CliError::Runtime(format!("cannot draw {}: {e}", path.display())))?;
-            written += 1;
-        }
+        let stem_path = dir.join(format!("{stem}-vs-{xname}"));
+        written += svg_and_png!(&stem_path, |root| draw_cycle(
+            root, &title, xname, y_label, &series
+        ))
+        .len();
+    }
+    if resonance {
+        written += plot_start_threshold(study, rows, dir)?;
     }
     Ok(written)
+}
+
+/// Seed Fig. 4.16: the operating amplitude at which the rotor starts on
+/// the way down (and stops on the way back) against the one family
+/// parameter: the amplitude at the last point at rest and at the first
+/// point turning.
+fn plot_start_threshold(
+    study: &Study,
+    rows: &[PointResult],
+    dir: &Path,
+) -> Result<usize, CliError> {
+    let chains = crate::study::chain_summaries(study, rows);
+    let Some(parameter) = study
+        .chains
+        .first()
+        .and_then(|c| match c.inputs.as_slice() {
+            [(p, _)] => Some(p.clone()),
+            _ => None,
+        })
+    else {
+        return Ok(0);
+    };
+    let mut series: Vec<(String, Vec<(f64, f64)>)> = ["start", "stop"]
+        .iter()
+        .flat_map(|e| {
+            [
+                (format!("{e}: last at rest"), Vec::new()),
+                (format!("{e}: first turning"), Vec::new()),
+            ]
+        })
+        .collect();
+    for c in &chains {
+        let Some(x) = c.inputs[0].1.as_f64() else {
+            continue;
+        };
+        let Some(r) = &c.resonance else { continue };
+        for (k, event) in ["start", "stop"].iter().enumerate() {
+            if let Some(t) = r.transitions.iter().find(|t| t.event == *event) {
+                let (rest, turning) = t.at_rest_and_turning_m();
+                series[2 * k].1.push((x, rest * 1e6));
+                series[2 * k + 1].1.push((x, turning * 1e6));
+            }
+        }
+    }
+    series.retain(|(_, p)| !p.is_empty());
+    if series.is_empty() {
+        return Ok(0);
+    }
+    let title = format!(
+        "{}: where the rotor starts and stops (turning above {} rpm)",
+        study.name, study.start_speed_rpm
+    );
+    let stem = dir.join(format!("start-threshold-vs-{parameter}"));
+    let x_label = parameter_label(&parameter);
+    let y_label = "operating amplitude [um]";
+    Ok(svg_and_png!(&stem, |root| draw(root, &title, &x_label, y_label, &series)).len())
 }
 
 fn draw_cycle<DB: DrawingBackend>(
@@ -866,19 +988,19 @@ fn draw_cycle<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let all = series.iter().flat_map(|(_, p)| {
-        p.iter().flat_map(|&(x, y, e)| {
+    let all = series.iter().flat_map(|c| {
+        c.points.iter().flat_map(|&(x, y, e)| {
             let e = e.unwrap_or(0.0);
             [(x, y - e), (x, y + e)]
         })
     });
     let mut chart =
         super::plot::chart_frame(&root, title, &parameter_label(x_name), y_label, all, 0.05)?;
-    for (label, pts) in series {
-        let color = if label == "down" { BLUE } else { RED }.to_rgba();
+    for c in series {
+        let (color, pts) = (c.color, &c.points);
         chart.draw_series(LineSeries::new(
             pts.iter().map(|&(x, y, _)| (x, y)),
-            color.stroke_width(2),
+            color.stroke_width(if c.out { 2 } else { 1 }),
         ))?;
         chart.draw_series(
             pts.iter()
@@ -887,13 +1009,16 @@ where
                     PathElement::new(vec![(x, y - e), (x, y + e)], color.stroke_width(1))
                 }),
         )?;
+        // The way out in filled marks, the way back in open ones.
+        let style = if c.out {
+            color.filled()
+        } else {
+            color.stroke_width(2)
+        };
         chart
-            .draw_series(
-                pts.iter()
-                    .map(|&(x, y, _)| Circle::new((x, y), 4, color.filled())),
-            )?
-            .label(label.clone())
-            .legend(move |(x, y)| Circle::new((x + 8, y), 4, color.filled()));
+            .draw_series(pts.iter().map(|&(x, y, _)| Circle::new((x, y), 4, style)))?
+            .label(c.label.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 4, style));
     }
     super::plot::finish_chart(&mut chart, &root, true)
 }

@@ -51,8 +51,48 @@ pub const PARAMETERS: &[&str] = &[
     "speed_rpm",
     "torque_nm",
     "friction_coefficient",
+    "friction_law",
     "duration_s",
 ];
+
+/// The values `friction_law` takes (`[friction] law`).
+pub const FRICTION_LAWS: &[&str] = &["coulomb", "smoothed", "slip"];
+
+/// The value of a swept or set parameter: a number, or a name for
+/// `friction_law`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum InputValue {
+    Number(f64),
+    Text(String),
+}
+
+impl InputValue {
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            InputValue::Number(v) => Some(*v),
+            InputValue::Text(_) => None,
+        }
+    }
+}
+
+impl From<f64> for InputValue {
+    fn from(v: f64) -> Self {
+        InputValue::Number(v)
+    }
+}
+
+impl std::fmt::Display for InputValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InputValue::Number(v) => write!(f, "{v}"),
+            InputValue::Text(t) => write!(f, "{t}"),
+        }
+    }
+}
+
+/// A point's inputs: `(parameter, value)` in the order of the sweeps.
+pub type Inputs = Vec<(String, InputValue)>;
 
 /// Measured transient throughput used for the Slurm time estimate (motor
 /// seconds per wall second: 0.15 ms/s, `usm bench`).
@@ -110,6 +150,13 @@ impl Protocol {
     }
 }
 
+/// resonance_sweep: the rotor turns once its mean speed exceeds this. The
+/// seed's rig sees the rotation start "below 1 rpm" (Section 4.3.2); a
+/// rotor held by stick creeps at about 1e-5 rpm in the model (the layer's
+/// elastic oscillation averaged over the window), one that slips at
+/// 0.3 rpm and more just past the threshold.
+pub const DEFAULT_START_SPEED_RPM: f64 = 0.1;
+
 /// Defaults of the speed cycle's times (s).
 pub const DEFAULT_SETTLE_S: f64 = 2e-3;
 pub const DEFAULT_AVERAGE_S: f64 = 1e-3;
@@ -132,7 +179,7 @@ pub struct Cycle {
 #[serde(deny_unknown_fields)]
 struct SweepSpec {
     parameter: String,
-    values: Option<Vec<f64>>,
+    values: Option<Vec<InputValue>>,
     from: Option<f64>,
     to: Option<f64>,
     points: Option<i64>,
@@ -153,7 +200,7 @@ struct StudyFile {
     stability: bool,
     /// Fixed parameters applied to every point before the sweeps.
     #[serde(default)]
-    set: std::collections::BTreeMap<String, f64>,
+    set: std::collections::BTreeMap<String, InputValue>,
     #[serde(default)]
     sweep: Vec<SweepSpec>,
     /// speed_cycle: settling time of each point (s).
@@ -162,6 +209,9 @@ struct StudyFile {
     average_s: Option<f64>,
     /// speed_cycle: settling time of the first point, from the base's start (s).
     start_s: Option<f64>,
+    /// resonance_sweep: the mean speed above which the rotor counts as
+    /// turning, for the start and stop thresholds (rpm).
+    start_speed_rpm: Option<f64>,
 }
 
 fn default_protocol() -> Protocol {
@@ -172,7 +222,7 @@ fn default_protocol() -> Protocol {
 #[derive(Debug, Clone, Serialize)]
 pub struct Sweep {
     pub parameter: String,
-    pub values: Vec<f64>,
+    pub values: Vec<InputValue>,
 }
 
 /// One point of the grid: its inputs and its resolved scenario.
@@ -180,7 +230,7 @@ pub struct Sweep {
 pub struct StudyPoint {
     pub index: usize,
     /// `(parameter, value)` in the order of the sweeps.
-    pub inputs: Vec<(String, f64)>,
+    pub inputs: Inputs,
     pub scenario: Scenario,
     /// The resolved scenario as TOML (what the key hashes).
     pub toml: String,
@@ -189,6 +239,9 @@ pub struct StudyPoint {
     pub key: String,
     /// speed_cycle: "down" or "up".
     pub path: Option<String>,
+    /// Cycles: the chain (one cycle per combination of the other sweeps'
+    /// values) the point belongs to.
+    pub chain: Option<usize>,
     /// speed_cycle: the point this one warm-starts from (its index).
     pub warm_from: Option<usize>,
     /// speed_cycle: the motor time the point starts at and the averaging
@@ -211,6 +264,57 @@ pub struct Study {
     pub points: Vec<StudyPoint>,
     /// speed_cycle's times.
     pub cycle: Option<Cycle>,
+    /// Cycles: one chain per combination of the values of the sweeps other
+    /// than the cycle's (one chain without them); chains run in parallel.
+    pub chains: Vec<Chain>,
+    /// resonance_sweep: the start threshold's speed (rpm).
+    pub start_speed_rpm: f64,
+}
+
+/// One cycle of a study with families: its fixed inputs and its points in
+/// the order they run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Chain {
+    pub index: usize,
+    /// The values of the sweeps other than the cycle's.
+    pub inputs: Inputs,
+    pub points: Vec<usize>,
+}
+
+impl Chain {
+    /// "preload_n=150 voltage_v=170", or "" for a study without families.
+    pub fn label(&self) -> String {
+        self.inputs
+            .iter()
+            .map(|(n, v)| format!("{n}={v}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// Every combination of indices into lists of the given lengths, the first
+/// list outermost.
+fn grid_picks(lengths: &[usize]) -> Vec<Vec<usize>> {
+    let total: usize = lengths.iter().product();
+    (0..total)
+        .map(|index| {
+            let mut rest = index;
+            let mut picks = vec![0usize; lengths.len()];
+            for (d, &n) in lengths.iter().enumerate().rev() {
+                picks[d] = rest % n;
+                rest /= n;
+            }
+            picks
+        })
+        .collect()
+}
+
+/// The number `parameter` has among a point's inputs.
+pub fn input(inputs: &[(String, InputValue)], parameter: &str) -> Option<f64> {
+    inputs
+        .iter()
+        .find(|(n, _)| n == parameter)
+        .and_then(|(_, v)| v.as_f64())
 }
 
 /// FNV-1a, 64 bit: stable across platforms and versions of Rust.
@@ -264,7 +368,24 @@ fn set_final(sc: &mut Scenario, q: Quantity, v: f64, initial: fn(&mut Scenario) 
 }
 
 /// Applies one parameter to a scenario.
-pub fn apply(sc: &mut Scenario, parameter: &str, v: f64) -> Result<(), String> {
+pub fn apply(sc: &mut Scenario, parameter: &str, value: &InputValue) -> Result<(), String> {
+    if parameter == "friction_law" {
+        let law = match value {
+            InputValue::Text(t) if FRICTION_LAWS.contains(&t.as_str()) => t,
+            _ => {
+                return Err(format!(
+                    "must be one of \"{}\"",
+                    FRICTION_LAWS.join("\", \"")
+                ))
+            }
+        };
+        sc.friction.law = serde_json::from_value(serde_json::Value::String(law.clone()))
+            .map_err(|e| format!("friction_law = \"{law}\": {e}"))?;
+        return Ok(());
+    }
+    let Some(v) = value.as_f64() else {
+        return Err("must be a number (only friction_law takes a name)".into());
+    };
     match parameter {
         "frequency_hz" => set_final(sc, Quantity::FrequencyHz, v, |s| {
             &mut s.excitation.frequency_hz
@@ -338,7 +459,7 @@ fn resolve_base(base: &str, study_dir: &Path) -> Result<(Scenario, String), Scen
     ))
 }
 
-fn sweep_values(k: usize, s: &SweepSpec) -> Result<Vec<f64>, ScenarioError> {
+fn sweep_values(k: usize, s: &SweepSpec) -> Result<Vec<InputValue>, ScenarioError> {
     let field = |f: &str| format!("sweep[{k}].{f}");
     let values = match (&s.values, s.from, s.to, s.points) {
         (Some(v), None, None, None) => {
@@ -351,19 +472,25 @@ fn sweep_values(k: usize, s: &SweepSpec) -> Result<Vec<f64>, ScenarioError> {
             }
             v.clone()
         }
+        (None, Some(_), Some(_), Some(_)) if s.parameter == "friction_law" => {
+            return Err(ScenarioError::new(format!(
+                "sweep[{k}] (friction_law): must give values = [...], names of laws ({})",
+                FRICTION_LAWS.join(", ")
+            )))
+        }
         (None, Some(a), Some(b), Some(n)) => {
             if n < 1 {
                 return Err(ScenarioError::field(&field("points"), n, "an integer >= 1"));
             }
             let n = n as usize;
             if n == 1 {
-                vec![a]
+                vec![a.into()]
             } else {
                 // Rounded to 12 digits, so 0.05 is 0.05 in the tables, not 0.049999999999999996.
                 (0..n)
                     .map(|i| {
                         let v = a + (b - a) * i as f64 / (n - 1) as f64;
-                        format!("{v:.11e}").parse::<f64>().unwrap_or(v)
+                        format!("{v:.11e}").parse::<f64>().unwrap_or(v).into()
                     })
                     .collect()
             }
@@ -375,12 +502,26 @@ fn sweep_values(k: usize, s: &SweepSpec) -> Result<Vec<f64>, ScenarioError> {
             )))
         }
     };
+    let laws = s.parameter == "friction_law";
     for (i, v) in values.iter().enumerate() {
-        if !v.is_finite() {
+        let ok = match v {
+            InputValue::Number(x) => !laws && x.is_finite(),
+            InputValue::Text(t) => laws && FRICTION_LAWS.contains(&t.as_str()),
+        };
+        if !ok {
+            let shown = match v {
+                InputValue::Number(x) => x.to_string(),
+                InputValue::Text(t) => format!("\"{t}\""),
+            };
+            let allowed = if laws {
+                format!("one of \"{}\"", FRICTION_LAWS.join("\", \""))
+            } else {
+                "a finite number".into()
+            };
             return Err(ScenarioError::field(
                 &format!("sweep[{k}].values[{i}]"),
-                v,
-                "a finite number",
+                shown,
+                &allowed,
             ));
         }
     }
@@ -395,6 +536,25 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
         ("average_s", spec.average_s),
         ("start_s", spec.start_s),
     ];
+    if let Some(v) = spec.start_speed_rpm {
+        if spec.protocol != Protocol::ResonanceSweep {
+            return Err(ScenarioError::field(
+                "start_speed_rpm",
+                v,
+                &format!(
+                    "given only with protocol = \"resonance_sweep\" (protocol = \"{}\")",
+                    spec.protocol.name()
+                ),
+            ));
+        }
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ScenarioError::field(
+                "start_speed_rpm",
+                v,
+                "a finite speed > 0 (rpm)",
+            ));
+        }
+    }
     let Some(parameter) = spec.protocol.cycle_parameter() else {
         if let Some((k, Some(v))) = keys.iter().find(|(_, v)| v.is_some()) {
             return Err(ScenarioError::field(
@@ -419,33 +579,58 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
             ),
         ));
     }
-    if sweeps.len() != 1 || sweeps[0].parameter != parameter {
-        let given: Vec<&str> = sweeps.iter().map(|s| s.parameter.as_str()).collect();
+    let given: Vec<&str> = sweeps.iter().map(|s| s.parameter.as_str()).collect();
+    let Some(k) = given.iter().position(|p| *p == parameter) else {
         return Err(ScenarioError::field(
             "protocol",
             &protocol,
             &format!(
-                "used with exactly one [[sweep]], of {parameter} (swept: [{}])",
+                "used with a [[sweep]] of {parameter} (swept: [{}])",
                 given.join(", ")
             ),
         ));
-    }
-    let v = &sweeps[0].values;
-    if let Some(i) = (1..v.len()).find(|&i| v[i] >= v[i - 1]) {
+    };
+    // The other sweeps make families: one cycle per combination.
+    let excluded: &[&str] = if spec.protocol == Protocol::SpeedCycle {
+        &["duration_s", "torque_nm"]
+    } else {
+        &["duration_s"]
+    };
+    if let Some(j) = given.iter().position(|p| excluded.contains(p)) {
         return Err(ScenarioError::field(
-            &format!("sweep[0].values[{i}]"),
-            v[i],
+            &format!("sweep[{j}].parameter"),
+            format!("\"{}\"", given[j]),
             &format!(
-                "below the value before it ({}): {}'s values are given from high to low",
-                v[i - 1],
-                spec.protocol.name()
+                "a family parameter other than {} with protocol = {protocol} (one cycle of {parameter} per combination of the other sweeps)",
+                excluded.join(" and ")
             ),
         ));
+    }
+    let v: Vec<f64> = sweeps[k]
+        .values
+        .iter()
+        .filter_map(InputValue::as_f64)
+        .collect();
+    if v.len() >= 2 {
+        let descending = v[1] < v[0];
+        if let Some(i) = (1..v.len()).find(|&i| (v[i] < v[i - 1]) != descending || v[i] == v[i - 1])
+        {
+            return Err(ScenarioError::field(
+                &format!("sweep[{k}].values[{i}]"),
+                v[i],
+                &format!(
+                    "{} the value before it ({}): {}'s values run one way, from high to low (down, then back up) or from low to high (up, then back down)",
+                    if descending { "below" } else { "above" },
+                    v[i - 1],
+                    spec.protocol.name()
+                ),
+            ));
+        }
     }
     if spec.set.contains_key("duration_s") {
         return Err(ScenarioError::field(
             "set.duration_s",
-            spec.set["duration_s"],
+            &spec.set["duration_s"],
             &format!("not set with protocol = {protocol} (a point runs settle_s + average_s)"),
         ));
     }
@@ -465,44 +650,58 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
     }))
 }
 
-/// A cycle's points: the `values` (high to low) down, then back up
-/// without repeating the lowest. The first point is the base with the
-/// first value (speed_cycle: switched to speed mode), from the base's own
-/// start; every later point continues the previous one's run (its motor
-/// time and state), the value ramping from the previous one to its own
-/// over `ramp_s`. resonance_sweep: a point's scenario is its predecessor's
-/// with one more frequency ramp, so the drive's phase, the integral of the
-/// frequency from t = 0, continues exactly across the warm start.
+/// A cycle's points: the `values` in their order (high to low: "down";
+/// low to high: "up"), then back without repeating the last. The first
+/// point is the base with the first value (speed_cycle: switched to speed
+/// mode), from the base's own start; every later point continues the
+/// previous one's run (its motor time and state), the value ramping from
+/// the previous one to its own over `ramp_s`. resonance_sweep: a point's
+/// scenario is its predecessor's with one more frequency ramp, so the
+/// drive's phase, the integral of the frequency from t = 0, continues
+/// exactly across the warm start. `family` holds the chain's other inputs
+/// (already applied to `fixed`) with the cycle's in its sweep position
+/// `at`; the points are numbered from `first_index`.
+#[allow(clippy::too_many_arguments)]
 fn cycle_points(
     fixed: &Scenario,
     protocol: Protocol,
     values: &[f64],
     c: &Cycle,
+    family: &[(String, InputValue)],
+    at: usize,
+    chain: usize,
+    first_index: usize,
 ) -> Result<Vec<StudyPoint>, ScenarioError> {
     let parameter = protocol.cycle_parameter().expect("a cycle protocol");
     let n = values.len();
+    let (out, back) = if n >= 2 && values[1] > values[0] {
+        ("up", "down")
+    } else {
+        ("down", "up")
+    };
     let order: Vec<(f64, &str)> = values
         .iter()
-        .map(|&v| (v, "down"))
-        .chain(values[..n - 1].iter().rev().map(|&v| (v, "up")))
+        .map(|&v| (v, out))
+        .chain(values[..n - 1].iter().rev().map(|&v| (v, back)))
         .collect();
     let mut points: Vec<StudyPoint> = Vec::with_capacity(order.len());
     let mut t0 = 0.0;
-    for (index, &(value, path)) in order.iter().enumerate() {
+    for (k, &(value, path)) in order.iter().enumerate() {
+        let index = first_index + k;
         let mut sc = match points.last() {
             Some(prev) if protocol == Protocol::ResonanceSweep => prev.scenario.clone(),
             _ => fixed.clone(),
         };
-        let duration = if index == 0 {
-            apply(&mut sc, parameter, value).expect("a parameter");
+        let duration = if k == 0 {
+            apply(&mut sc, parameter, &value.into()).expect("a parameter");
             c.start_s + c.average_s
         } else {
-            let prev = &points[index - 1];
+            let prev = &points[k - 1];
             t0 = prev.window.expect("a cycle point").1;
             let quantity = if protocol == Protocol::SpeedCycle {
-                apply(&mut sc, parameter, value).expect("a parameter");
+                apply(&mut sc, parameter, &value.into()).expect("a parameter");
                 sc.schedule.retain(|e| e.quantity != Quantity::SpeedRpm);
-                sc.load.speed_rpm = order[index - 1].0;
+                sc.load.speed_rpm = order[k - 1].0;
                 Quantity::SpeedRpm
             } else {
                 Quantity::FrequencyHz
@@ -519,9 +718,16 @@ fn cycle_points(
         // As the run computes its end: start plus duration.
         let t_end = t0 + duration;
         let window_from = t_end - c.average_s;
-        let at = format!("point {index} ({parameter} = {value}, {path})");
+        let mut inputs = family.to_vec();
+        inputs.insert(at, (parameter.to_string(), value.into()));
+        let what = inputs
+            .iter()
+            .map(|(p, v)| format!("{p} = {v}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let at_point = format!("point {index} ({what}, {path})");
         sc.validate()
-            .map_err(|e| ScenarioError::new(format!("{at}: {e}")))?;
+            .map_err(|e| ScenarioError::new(format!("{at_point}: {e}")))?;
         // The window must hold whole periods (two at least) of the drive there.
         let f = crate::sim::system::drive_from_scenario(&sc)
             .0
@@ -542,12 +748,13 @@ fn cycle_points(
         let key = cycle_point_key(&toml, protocol, points.last().map(|p| p.key.as_str()));
         points.push(StudyPoint {
             index,
-            inputs: vec![(parameter.into(), value)],
+            inputs,
             scenario: sc,
             toml,
             key,
             path: Some(path.into()),
-            warm_from: index.checked_sub(1),
+            chain: Some(chain),
+            warm_from: k.checked_sub(1).map(|j| first_index + j),
             start_s: Some(t0),
             window: Some((window_from, t_end)),
         });
@@ -663,7 +870,7 @@ impl Study {
         }
         let mut fixed = base.clone();
         for (p, v) in &spec.set {
-            apply(&mut fixed, p, *v)
+            apply(&mut fixed, p, v)
                 .map_err(|m| err(origin, ScenarioError::new(format!("set.{p} = {v}: {m}"))))?;
         }
         let name = spec.name.clone().unwrap_or_else(|| {
@@ -671,9 +878,49 @@ impl Study {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "study".into())
         });
+        let start_speed_rpm = spec.start_speed_rpm.unwrap_or(DEFAULT_START_SPEED_RPM);
         if let Some(c) = cycle {
-            let points = cycle_points(&fixed, spec.protocol, &sweeps[0].values, &c)
+            let parameter = spec.protocol.cycle_parameter().expect("a cycle");
+            let at = sweeps
+                .iter()
+                .position(|s| s.parameter == parameter)
+                .expect("checked by cycle_times");
+            let families: Vec<&Sweep> =
+                sweeps.iter().filter(|s| s.parameter != parameter).collect();
+            let lengths: Vec<usize> = families.iter().map(|s| s.values.len()).collect();
+            let mut points: Vec<StudyPoint> = Vec::new();
+            let mut chains = Vec::new();
+            for (chain, picks) in grid_picks(&lengths).into_iter().enumerate() {
+                let mut sc = fixed.clone();
+                let mut family = Vec::new();
+                for (s, &i) in families.iter().zip(&picks) {
+                    let v = s.values[i].clone();
+                    apply(&mut sc, &s.parameter, &v).expect("parameter checked");
+                    family.push((s.parameter.clone(), v));
+                }
+                let first = points.len();
+                let mut these = cycle_points(
+                    &sc,
+                    spec.protocol,
+                    &sweeps[at]
+                        .values
+                        .iter()
+                        .filter_map(InputValue::as_f64)
+                        .collect::<Vec<f64>>(),
+                    &c,
+                    &family,
+                    at,
+                    chain,
+                    first,
+                )
                 .map_err(|e| err(origin, e))?;
+                chains.push(Chain {
+                    index: chain,
+                    inputs: family,
+                    points: (first..first + these.len()).collect(),
+                });
+                points.append(&mut these);
+            }
             return Ok(Self {
                 file: file.to_path_buf(),
                 name,
@@ -685,23 +932,19 @@ impl Study {
                 sweeps,
                 points,
                 cycle,
+                chains,
+                start_speed_rpm,
             });
         }
         // The grid: the first sweep outermost.
-        let total: usize = sweeps.iter().map(|s| s.values.len()).product();
-        let mut points = Vec::with_capacity(total);
-        for index in 0..total {
-            let mut rest = index;
-            let mut picks = vec![0usize; sweeps.len()];
-            for (d, s) in sweeps.iter().enumerate().rev() {
-                picks[d] = rest % s.values.len();
-                rest /= s.values.len();
-            }
+        let lengths: Vec<usize> = sweeps.iter().map(|s| s.values.len()).collect();
+        let mut points = Vec::with_capacity(lengths.iter().product());
+        for (index, picks) in grid_picks(&lengths).into_iter().enumerate() {
             let mut sc = fixed.clone();
             let mut inputs = Vec::new();
             for (d, s) in sweeps.iter().enumerate() {
-                let v = s.values[picks[d]];
-                apply(&mut sc, &s.parameter, v).expect("parameter checked");
+                let v = s.values[picks[d]].clone();
+                apply(&mut sc, &s.parameter, &v).expect("parameter checked");
                 inputs.push((s.parameter.clone(), v));
             }
             let at = || {
@@ -733,6 +976,7 @@ impl Study {
                 scenario: sc,
                 toml,
                 path: None,
+                chain: None,
                 warm_from: None,
                 start_s: None,
                 window: None,
@@ -749,6 +993,8 @@ impl Study {
             sweeps,
             points,
             cycle: None,
+            chains: Vec::new(),
+            start_speed_rpm,
         })
     }
 
@@ -778,7 +1024,7 @@ impl Study {
 pub struct PointResult {
     pub index: usize,
     pub key: String,
-    pub inputs: Vec<(String, f64)>,
+    pub inputs: Inputs,
     /// "ok" or "failed".
     pub status: String,
     pub error: Option<String>,
@@ -798,6 +1044,9 @@ pub struct PointResult {
     /// speed_cycle: "down" or "up" (the row's index is its place in the cycle).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<String>,
+    /// Cycles: the chain of the row (`Summary::chains`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chain: Option<usize>,
     /// speed_cycle: end of the averaging window (s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window_to_s: Option<f64>,
@@ -867,6 +1116,7 @@ impl PointResult {
             largest_growth_rate_per_s: None,
             window_from_s: None,
             path: p.path.clone(),
+            chain: p.chain,
             window_to_s: None,
             reactive_power_var: None,
             beating_verdict: None,
@@ -1190,6 +1440,43 @@ pub struct Summary {
     /// resonance_sweep: the peaks, steepest steps and jumps of both paths.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resonance: Option<ResonanceSummary>,
+    /// Cycles with families: each chain's inputs, hysteresis and resonance
+    /// (`hysteresis` and `resonance` above are the only chain's, when there
+    /// is one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub chains: Vec<ChainSummary>,
+}
+
+/// One chain of a cycle study: its family inputs and what its cycle shows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChainSummary {
+    pub chain: usize,
+    pub inputs: Inputs,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hysteresis: Option<Hysteresis>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resonance: Option<ResonanceSummary>,
+}
+
+/// Every chain's summary (none for a study that is not a cycle).
+pub fn chain_summaries(study: &Study, rows: &[PointResult]) -> Vec<ChainSummary> {
+    study
+        .chains
+        .iter()
+        .map(|c| {
+            let mine: Vec<PointResult> = rows
+                .iter()
+                .filter(|r| r.chain == Some(c.index))
+                .cloned()
+                .collect();
+            ChainSummary {
+                chain: c.index,
+                inputs: c.inputs.clone(),
+                hysteresis: hysteresis_of(study, c, &mine),
+                resonance: resonance_of(study, &mine),
+            }
+        })
+        .collect()
 }
 
 /// One speed visited on the way down and on the way up.
@@ -1213,23 +1500,39 @@ pub struct Hysteresis {
     pub largest_at_speed_rpm: Option<f64>,
 }
 
-/// The speed cycle's hysteresis from the rows that succeeded: each down
-/// point paired with the up point of the same prescribed speed.
+/// The only chain's, for a cycle study without families.
+fn single<T>(
+    study: &Study,
+    rows: &[PointResult],
+    f: fn(&Study, &Chain, &[PointResult]) -> Option<T>,
+) -> Option<T> {
+    match study.chains.as_slice() {
+        [c] => f(study, c, rows),
+        _ => None,
+    }
+}
+
+/// The speed cycle's hysteresis of a study with one chain.
 pub fn hysteresis(study: &Study, rows: &[PointResult]) -> Option<Hysteresis> {
+    single(study, rows, hysteresis_of)
+}
+
+/// The resonance summary of a study with one chain.
+pub fn resonance_summary(study: &Study, rows: &[PointResult]) -> Option<ResonanceSummary> {
+    single(study, rows, |s, _, r| resonance_of(s, r))
+}
+
+/// A speed cycle's hysteresis from the rows that succeeded: each down
+/// point paired with the up point of the same prescribed speed.
+fn hysteresis_of(study: &Study, chain: &Chain, rows: &[PointResult]) -> Option<Hysteresis> {
     if study.protocol != Protocol::SpeedCycle {
         return None;
     }
     let ok = |i: usize| rows.iter().find(|r| r.index == i && r.status == "ok");
+    let mine = || chain.points.iter().map(|&i| &study.points[i]);
     let mut pairs = Vec::new();
-    for down in study
-        .points
-        .iter()
-        .filter(|p| p.path.as_deref() == Some("down"))
-    {
-        let Some(up) = study
-            .points
-            .iter()
-            .find(|p| p.path.as_deref() == Some("up") && p.inputs == down.inputs)
+    for down in mine().filter(|p| p.path.as_deref() == Some("down")) {
+        let Some(up) = mine().find(|p| p.path.as_deref() == Some("up") && p.inputs == down.inputs)
         else {
             continue;
         };
@@ -1240,7 +1543,7 @@ pub fn hysteresis(study: &Study, rows: &[PointResult]) -> Option<Hysteresis> {
             continue;
         };
         pairs.push(HysteresisPair {
-            speed_rpm: down.inputs[0].1,
+            speed_rpm: input(&down.inputs, "speed_rpm").expect("a speed cycle point"),
             down_index: down.index,
             up_index: up.index,
             torque_down_nm: td,
@@ -1265,9 +1568,13 @@ fn opt<T: std::fmt::Display>(v: &Option<T>) -> String {
 /// `summary.csv`: one row per point with a result (f64 written exactly).
 pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
     let cycle = study.cycle.is_some();
+    let families = study.chains.len() > 1;
     let mut s = String::from("index,key");
     if cycle {
         s.push_str(",path");
+    }
+    if families {
+        s.push_str(",chain");
     }
     for w in &study.sweeps {
         s.push(',');
@@ -1290,6 +1597,9 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
         s.push_str(&format!("{},{}", r.index, r.key));
         if cycle {
             s.push_str(&format!(",{}", opt(&r.path)));
+        }
+        if families {
+            s.push_str(&format!(",{}", opt(&r.chain)));
         }
         for (_, v) in &r.inputs {
             s.push_str(&format!(",{v}"));
@@ -1339,9 +1649,24 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
         }
         s.push('\n');
     }
-    // The hysteresis after the rows, as comment lines (`#`: readers skip them
-    // with comment='#'); summary.json holds it as `hysteresis`.
-    if let Some(h) = hysteresis(study, rows) {
+    // The hysteresis and the resonance after the rows, as comment lines
+    // (`#`: readers skip them with comment='#'), chain by chain;
+    // summary.json holds them as `hysteresis`, `resonance` and `chains`.
+    for c in chain_summaries(study, rows) {
+        if families {
+            s.push_str(&format!(
+                "# chain {}: {}\n",
+                c.chain,
+                study.chains[c.chain].label()
+            ));
+        }
+        chain_csv(&mut s, &c);
+    }
+    s
+}
+
+fn chain_csv(s: &mut String, c: &ChainSummary) {
+    if let Some(h) = &c.hysteresis {
         s.push_str("# hysteresis: speed_rpm,torque_down_nm,torque_up_nm,torque_up_minus_down_nm\n");
         for p in &h.pairs {
             s.push_str(&format!(
@@ -1355,7 +1680,7 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
             opt(&h.largest_at_speed_rpm)
         ));
     }
-    if let Some(r) = resonance_summary(study, rows) {
+    if let Some(r) = &c.resonance {
         s.push_str("# resonance: path,peak_hz,peak_amplitude_m,peak_at_end,steepest_from_hz,steepest_to_hz,steepest_ratio\n");
         for p in [&r.down, &r.up].into_iter().flatten() {
             s.push_str(&format!(
@@ -1375,8 +1700,24 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
             opt(&r.largest_at_frequency_hz),
             r.jumps
         ));
+        s.push_str(&format!(
+            "# rotor (turning above {} rpm): path,event,from_hz,to_hz,from_amplitude_m,to_amplitude_m,from_speed_rpm,to_speed_rpm\n",
+            r.start_speed_rpm
+        ));
+        for t in &r.transitions {
+            s.push_str(&format!(
+                "# {},{},{},{},{},{},{},{}\n",
+                t.path,
+                t.event,
+                t.from_hz,
+                t.to_hz,
+                t.from_amplitude_m,
+                t.to_amplitude_m,
+                t.from_speed_rpm,
+                t.to_speed_rpm
+            ));
+        }
     }
-    s
 }
 
 /// A path of a resonance sweep, from its rows in the order swept.
@@ -1409,6 +1750,41 @@ pub struct ResonanceSummary {
     /// The paths differ by more than [`JUMP_RELATIVE_DIFFERENCE`] somewhere:
     /// two coexisting states, so each path's steepest step is its jump.
     pub jumps: bool,
+    /// The mean speed above which the rotor counts as turning (rpm).
+    #[serde(default)]
+    pub start_speed_rpm: f64,
+    /// Every step, in the order swept, across which the rotor starts
+    /// (at rest, then turning) or stops: the start and stop thresholds of
+    /// seed Fig. 4.16.
+    #[serde(default)]
+    pub transitions: Vec<RotorTransition>,
+}
+
+/// A step of a resonance sweep across which the rotor starts or stops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RotorTransition {
+    pub path: String,
+    /// "start" or "stop".
+    pub event: String,
+    pub from_hz: f64,
+    pub to_hz: f64,
+    /// The operating amplitude and the mean speed at both ends of the step.
+    pub from_amplitude_m: f64,
+    pub to_amplitude_m: f64,
+    pub from_speed_rpm: f64,
+    pub to_speed_rpm: f64,
+}
+
+impl RotorTransition {
+    /// The amplitude bracket of the threshold: the point at rest and the
+    /// point turning (low, high) as the rotor was found at them.
+    pub fn at_rest_and_turning_m(&self) -> (f64, f64) {
+        if self.event == "start" {
+            (self.from_amplitude_m, self.to_amplitude_m)
+        } else {
+            (self.to_amplitude_m, self.from_amplitude_m)
+        }
+    }
 }
 
 /// Relative difference between the down and up paths above which a
@@ -1432,11 +1808,15 @@ pub fn parabola_vertex(p: [(f64, f64); 3]) -> Option<(f64, f64)> {
     (xv >= lo && xv <= hi).then_some((xv, a * xv * xv + b * xv + c))
 }
 
+fn frequency_of(r: &PointResult) -> f64 {
+    input(&r.inputs, "frequency_hz").expect("a resonance sweep row")
+}
+
 fn resonance_path(path: &str, rows: &[&PointResult]) -> Option<ResonancePath> {
     let pts: Vec<(f64, f64)> = rows
         .iter()
         .filter(|r| r.path.as_deref() == Some(path))
-        .filter_map(|r| Some((r.inputs[0].1, r.operating_amplitude_m?)))
+        .filter_map(|r| Some((frequency_of(r), r.operating_amplitude_m?)))
         .filter(|(f, a)| f.is_finite() && a.is_finite())
         .collect();
     let k = (0..pts.len()).max_by(|&i, &j| pts[i].1.total_cmp(&pts[j].1))?;
@@ -1472,9 +1852,41 @@ fn resonance_path(path: &str, rows: &[&PointResult]) -> Option<ResonancePath> {
     })
 }
 
-/// The resonance sweep's peaks, steepest steps and jumps from the rows that
-/// succeeded; `None` for the other protocols.
-pub fn resonance_summary(study: &Study, rows: &[PointResult]) -> Option<ResonanceSummary> {
+/// Where the rotor starts or stops along each path, in the order swept:
+/// the steps across which `|speed|` crosses `start_speed_rpm`.
+fn rotor_transitions(rows: &[&PointResult], start_speed_rpm: f64) -> Vec<RotorTransition> {
+    let mut out = Vec::new();
+    for path in ["down", "up"] {
+        let pts: Vec<(f64, f64, f64)> = rows
+            .iter()
+            .filter(|r| r.path.as_deref() == Some(path))
+            .filter_map(|r| Some((frequency_of(r), r.operating_amplitude_m?, r.speed_rpm?)))
+            .collect();
+        for w in pts.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let turning = |p: (f64, f64, f64)| p.2.abs() > start_speed_rpm;
+            if turning(a) == turning(b) {
+                continue;
+            }
+            out.push(RotorTransition {
+                path: path.into(),
+                event: if turning(b) { "start" } else { "stop" }.into(),
+                from_hz: a.0,
+                to_hz: b.0,
+                from_amplitude_m: a.1,
+                to_amplitude_m: b.1,
+                from_speed_rpm: a.2,
+                to_speed_rpm: b.2,
+            });
+        }
+    }
+    out
+}
+
+/// A resonance sweep's peaks, steepest steps, jumps and rotor start and
+/// stop from the rows of one chain that succeeded; `None` for the other
+/// protocols.
+fn resonance_of(study: &Study, rows: &[PointResult]) -> Option<ResonanceSummary> {
     if study.protocol != Protocol::ResonanceSweep {
         return None;
     }
@@ -1482,12 +1894,12 @@ pub fn resonance_summary(study: &Study, rows: &[PointResult]) -> Option<Resonanc
     ok.sort_by_key(|r| r.index);
     let amplitude = |path: &str, f: f64| {
         ok.iter()
-            .find(|r| r.path.as_deref() == Some(path) && r.inputs[0].1 == f)
+            .find(|r| r.path.as_deref() == Some(path) && frequency_of(r) == f)
             .and_then(|r| r.operating_amplitude_m)
     };
     let mut largest: Option<(f64, f64)> = None;
     for r in ok.iter().filter(|r| r.path.as_deref() == Some("down")) {
-        let f = r.inputs[0].1;
+        let f = frequency_of(r);
         let (Some(d), Some(u)) = (amplitude("down", f), amplitude("up", f)) else {
             continue;
         };
@@ -1502,6 +1914,8 @@ pub fn resonance_summary(study: &Study, rows: &[PointResult]) -> Option<Resonanc
         largest_relative_difference: largest.map(|l| l.0),
         largest_at_frequency_hz: largest.map(|l| l.1),
         jumps: largest.is_some_and(|l| l.0 > JUMP_RELATIVE_DIFFERENCE),
+        start_speed_rpm: study.start_speed_rpm,
+        transitions: rotor_transitions(&ok, study.start_speed_rpm),
     })
 }
 #[cfg(test)]
@@ -1521,5 +1935,58 @@ mod tests {
         let (xv, yv) = parabola_vertex([(0.0, y(0.0)), (1.0, y(1.0)), (2.5, y(2.5))]).unwrap();
         assert!((xv - 1.3).abs() < 1e-12 && (yv - 2.0).abs() < 1e-12);
         assert!(parabola_vertex([(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]).is_none());
+    }
+
+    fn row(index: usize, path: &str, f: f64, a: f64, v: f64) -> PointResult {
+        serde_json::from_value(serde_json::json!({
+            "index": index, "key": "k", "inputs": [["preload_n", 150.0], ["frequency_hz", f]],
+            "status": "ok", "path": path, "operating_amplitude_m": a, "speed_rpm": v,
+        }))
+        .unwrap()
+    }
+
+    /// The rotor starts on the way down where |speed| first exceeds the
+    /// criterion, and stops on the way back up where it falls to it; each
+    /// transition brackets the threshold with the amplitudes at both ends.
+    #[test]
+    fn start_and_stop_bracket_the_threshold() {
+        let rows = [
+            row(0, "down", 48e3, 1.0e-7, 1e-5),
+            row(1, "down", 47e3, 1.5e-7, 0.1),
+            row(2, "down", 46e3, 2.0e-7, 0.4),
+            row(3, "down", 45e3, 3.0e-7, -5.0),
+            row(4, "up", 46e3, 2.1e-7, 0.5),
+            row(5, "up", 47e3, 1.4e-7, -1e-5),
+            row(6, "up", 48e3, 1.0e-7, 0.0),
+        ];
+        let refs: Vec<&PointResult> = rows.iter().collect();
+        let t = rotor_transitions(&refs, 0.1);
+        assert_eq!(t.len(), 2, "{t:?}");
+        // 0.1 rpm is not above 0.1 rpm: the start is the step to 46 kHz.
+        assert_eq!((t[0].event.as_str(), t[0].path.as_str()), ("start", "down"));
+        assert_eq!((t[0].from_hz, t[0].to_hz), (47e3, 46e3));
+        assert_eq!(t[0].at_rest_and_turning_m(), (1.5e-7, 2.0e-7));
+        // A reversed rotor (-5 rpm) turns too; the stop is at 46 -> 47 kHz.
+        assert_eq!((t[1].event.as_str(), t[1].path.as_str()), ("stop", "up"));
+        assert_eq!((t[1].from_hz, t[1].to_hz), (46e3, 47e3));
+        assert_eq!(t[1].at_rest_and_turning_m(), (1.4e-7, 2.1e-7));
+        assert_eq!(rotor_transitions(&refs[..2], 0.01).len(), 1);
+        assert!(rotor_transitions(&refs[..2], 1.0).is_empty());
+    }
+
+    #[test]
+    fn grid_picks_first_list_outermost() {
+        assert_eq!(
+            grid_picks(&[2, 3]),
+            vec![
+                vec![0, 0],
+                vec![0, 1],
+                vec![0, 2],
+                vec![1, 0],
+                vec![1, 1],
+                vec![1, 2]
+            ]
+        );
+        assert_eq!(grid_picks(&[]), vec![Vec::<usize>::new()]);
     }
 }

@@ -688,8 +688,8 @@ fn bad_speed_cycle_inputs_name_the_key() {
     let speeds = "[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [300.0, 100.0]\n";
     let cases: Vec<(String, &str)> = vec![
         (
-            format!("engine = \"steady\"\nprotocol = \"speed_cycle\"\n{speeds}"),
-            "protocol = \"speed_cycle\": must be used with engine = \"transient\" (engine = \"steady\"",
+            format!("engine = \"steady\"\nprotocol = \"speed_cycle\"\nsettle_s = 1e-3\n{speeds}"),
+            "settle_s = 0.001: must be given only with engine = \"transient\" (engine = \"steady\": each point of \"speed_cycle\" is a steady state",
         ),
         (
             "engine = \"transient\"\nprotocol = \"speed_cycle\"\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n".into(),
@@ -858,5 +858,75 @@ fn friction_law_family_sets_the_law_of_each_point() {
     let (code, stdout, err) = study_timed("the slip law set", &single, "1", &out1);
     assert_eq!(code, 0, "{stdout}{err}");
     assert_eq!(summary(&out1)["points"][0]["key"], points[1]["key"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A steady speed cycle: each point is followed from the previous one's
+/// state along its branch. On a branch without folds the quasi-static
+/// cycle has no history: every point is the state `usm steady --speed-rpm`
+/// finds on its own (to the Newton tolerance), the same going down and up,
+/// and no point jumped.
+#[test]
+fn steady_speed_cycle_points_are_the_single_point_states() {
+    let dir = tmp("steady-cycle");
+    let base = format!("{ROOT}/scenarios/usr60-operation-one-wave.toml");
+    let speeds = [363.5791, 250.0, 150.0];
+    let path = dir.join("c.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "base = \"{base}\"\nengine = \"steady\"\nprotocol = \"speed_cycle\"\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = {speeds:?}\n"
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (code, stdout, err) =
+        study_timed("steady 5-point cycle", path.to_str().unwrap(), "1", &out);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let s = summary(&out);
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(points.len(), 5);
+    // The same speeds as single points, each solved cold.
+    let single = dir.join("single.toml");
+    std::fs::write(
+        &single,
+        format!(
+            "base = \"{base}\"\nengine = \"steady\"\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = {speeds:?}\n"
+        ),
+    )
+    .unwrap();
+    let out1 = dir.join("single");
+    let (code, stdout, err) = study_timed(
+        "3 single steady points",
+        single.to_str().unwrap(),
+        "2",
+        &out1,
+    );
+    assert_eq!(code, 0, "{stdout}{err}");
+    let single = summary(&out1);
+    let single = single["points"].as_array().unwrap();
+    for p in points {
+        let followed = if p["index"] == 0 { None } else { Some(false) };
+        assert_eq!(p["jumped"].as_bool(), followed, "{p}");
+        let v = p["inputs"][0][1].as_f64().unwrap();
+        let one = single
+            .iter()
+            .find(|q| q["inputs"][0][1].as_f64() == Some(v))
+            .unwrap();
+        let (t, t1) = (num(p, "torque_nm"), num(one, "torque_nm"));
+        // Both Newton solves end below a scaled residual of 1e-10; the
+        // torque scale is 0.5 N m.
+        assert!(
+            (t - t1).abs() < 1e-7,
+            "{v} rpm: cycle {t} N m, single point {t1} N m"
+        );
+        let (a, a1) = (
+            num(p, "operating_amplitude_m"),
+            num(one, "operating_amplitude_m"),
+        );
+        assert!((a / a1 - 1.0).abs() < 1e-7, "{v} rpm: {a} vs {a1}");
+    }
+    let h = &s["hysteresis"];
+    assert!(num(h, "largest_abs_difference_nm") < 1e-7, "{h}");
     let _ = std::fs::remove_dir_all(&dir);
 }

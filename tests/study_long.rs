@@ -306,7 +306,7 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
     // a std of 5e-4 N m in a cold run at that speed.
     let up_nt = points
         .iter()
-        .find(|p| p["path"] == "up" && num(p, "speed_rpm") == nt)
+        .find(|p| p["path"] == "up" && p["inputs"][0][1].as_f64() == Some(nt))
         .unwrap();
     for p in [&down[2], up_nt] {
         let (t, sd) = (torque(p), num(p, "torque_std_nm"));

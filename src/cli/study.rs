@@ -96,6 +96,9 @@ fn result_text(r: &PointResult) -> String {
         (Some(false), _) => s += ", NOT SETTLED",
         _ => {}
     }
+    if r.jumped == Some(true) {
+        s += ", jumped (no state near the previous one: solved cold)";
+    }
     s
 }
 
@@ -293,16 +296,11 @@ fn run_chain(
         let r = match before_failed {
             // Not run and not stored: its start is missing, not its result.
             Some(k) => Ok((
-                PointFile {
-                    usm_version: env!("CARGO_PKG_VERSION").into(),
-                    engine: study.engine,
-                    wall_s: 0.0,
-                    result: PointResult::failed(
-                        p,
-                        format!("not run: it warm-starts from point {k}, which failed"),
-                    ),
-                    scenario_toml: p.toml.clone(),
-                },
+                PointFile::not_run(
+                    study.engine,
+                    p,
+                    format!("not run: it warm-starts from point {k}, which failed"),
+                ),
                 false,
             )),
             None => point(study, p, out),
@@ -313,13 +311,9 @@ fn run_chain(
             p.index,
             match r {
                 Ok((f, _)) => f,
-                Err(CliError::Input(e) | CliError::Runtime(e)) => PointFile {
-                    usm_version: env!("CARGO_PKG_VERSION").into(),
-                    engine: study.engine,
-                    wall_s: 0.0,
-                    result: PointResult::failed(p, e),
-                    scenario_toml: p.toml.clone(),
-                },
+                Err(CliError::Input(e) | CliError::Runtime(e)) => {
+                    PointFile::not_run(study.engine, p, e)
+                }
             },
         ));
     }

@@ -569,15 +569,17 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
         return Ok(None);
     };
     let protocol = format!("\"{}\"", spec.protocol.name());
-    if spec.engine != Engine::Transient {
-        return Err(ScenarioError::field(
-            "protocol",
-            &protocol,
-            &format!(
-                "used with engine = \"transient\" (engine = \"{}\": the cycle's points warm-start from each other)",
-                spec.engine.name()
-            ),
-        ));
+    if spec.engine == Engine::Steady {
+        // Steady points are states, not runs: no times to settle or average.
+        if let Some((k, Some(v))) = keys.iter().find(|(_, v)| v.is_some()) {
+            return Err(ScenarioError::field(
+                k,
+                v,
+                &format!(
+                    "given only with engine = \"transient\" (engine = \"steady\": each point of {protocol} is a steady state, warm-started from the previous one's)"
+                ),
+            ));
+        }
     }
     let given: Vec<&str> = sweeps.iter().map(|s| s.parameter.as_str()).collect();
     let Some(k) = given.iter().position(|p| *p == parameter) else {
@@ -914,6 +916,18 @@ impl Study {
                     first,
                 )
                 .map_err(|e| err(origin, e))?;
+                if spec.engine == Engine::Steady {
+                    for p in &these {
+                        OperatingPoint::from_scenario(&p.scenario)
+                            .validate()
+                            .map_err(|e| {
+                                err(
+                                    origin,
+                                    ScenarioError::new(format!("point {}: {e}", p.index)),
+                                )
+                            })?;
+                    }
+                }
                 chains.push(Chain {
                     index: chain,
                     inputs: family,
@@ -1083,6 +1097,11 @@ pub struct PointResult {
     pub admittance_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub admittance_phase_deg: Option<f64>,
+    /// Steady cycles: Newton from the previous point's state found no state
+    /// here, so the point was solved as a single point (cold): the state
+    /// left the branch it was on, as a quasi-static sweep jumps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jumped: Option<bool>,
 }
 
 /// What `points/<key>.json` holds.
@@ -1093,6 +1112,25 @@ pub struct PointFile {
     pub wall_s: f64,
     pub result: PointResult,
     pub scenario_toml: String,
+    /// Steady cycles: the point's state (the solver's unknowns), which the
+    /// next point of the cycle starts its Newton iteration from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steady_unknowns: Option<Vec<f64>>,
+}
+
+impl PointFile {
+    /// The file of a point that failed or could not run, with why (not
+    /// stored: nothing ran).
+    pub fn not_run(engine: Engine, p: &StudyPoint, e: String) -> Self {
+        Self {
+            usm_version: env!("CARGO_PKG_VERSION").into(),
+            engine,
+            wall_s: 0.0,
+            result: PointResult::failed(p, e),
+            scenario_toml: p.toml.clone(),
+            steady_unknowns: None,
+        }
+    }
 }
 
 impl PointResult {
@@ -1129,6 +1167,7 @@ impl PointResult {
             admittance_phase_deg: None,
             settled: None,
             settle_time_s: None,
+            jumped: None,
         }
     }
 
@@ -1198,6 +1237,33 @@ pub fn cycle_warm_start(
         ));
     }
     Ok(Some(c))
+}
+
+/// The state a steady cycle's point starts from: its predecessor's, from
+/// its stored result, with the cycle parameter's value there (an error,
+/// not stored, when that is missing).
+fn steady_warm_start(
+    study: &Study,
+    p: &StudyPoint,
+    out: &Path,
+) -> Result<Option<(Vec<f64>, f64)>, String> {
+    let Some(k) = p.warm_from else {
+        return Ok(None);
+    };
+    let prev = &study.points[k];
+    let from = study
+        .protocol
+        .cycle_parameter()
+        .and_then(|c| input(&prev.inputs, c))
+        .expect("a cycle point");
+    match stored(out, prev).and_then(|f| f.steady_unknowns) {
+        Some(u) => Ok(Some((u, from))),
+        None => Err(format!(
+            "point {} starts from point {k}'s steady state, which {} does not hold (run point {k} first; to run it again delete that file)",
+            p.index,
+            point_json(out, prev).display()
+        )),
+    }
 }
 
 fn transient(
@@ -1314,23 +1380,123 @@ fn transient(
     })
 }
 
-fn steady(p: &StudyPoint, stability: bool) -> Result<PointResult, String> {
+/// Where a steady cycle's point starts: the previous point's state and
+/// the value of the cycle's parameter there.
+pub struct SteadyStart<'a> {
+    pub unknowns: &'a [f64],
+    pub parameter: crate::steady::continuation::Parameter,
+    pub from: f64,
+}
+
+/// Follows the branch of `start`'s state from its parameter value to
+/// `op`'s by continuation (at most 50 Hz or 5 rpm a step): the state there,
+/// `Ok(None)` when the branch turns back first (a fold: the quasi-static
+/// sweep jumps), an error when the branch cannot be followed (so the
+/// point is not taken from another branch).
+fn follow_branch(
+    solver: &mut SteadySolver,
+    op: &OperatingPoint,
+    start: &SteadyStart,
+) -> Result<Option<crate::steady::SteadyState>, String> {
+    use crate::steady::continuation::{ContinuationOptions, Parameter};
+    let end = match (start.parameter, op.load) {
+        (Parameter::FrequencyHz, _) => op.frequency_hz,
+        (Parameter::SpeedRpm, SteadyLoad::Speed { speed_rpm }) => speed_rpm,
+        (Parameter::SpeedRpm, SteadyLoad::Torque { .. }) => {
+            return Err("a speed cycle's point under a load torque".into())
+        }
+    };
+    let step = match start.parameter {
+        Parameter::FrequencyHz => 50.0,
+        Parameter::SpeedRpm => 5.0,
+    };
+    let points = 2 + ((end - start.from).abs() / step).ceil() as usize;
+    let o = ContinuationOptions {
+        parameter: start.parameter,
+        start: start.from,
+        end,
+        points,
+        // Near a fold the steps shrink a lot (measured: about 200 steps
+        // over the last 300 Hz before the rig's fold).
+        max_steps: 200 * points,
+        corrector_iterations: 15,
+        max_turning_points: 1,
+    };
+    let from_op = start.parameter.apply(op, start.from);
+    let branch = match solver.continuation(&from_op, &o, Some(start.unknowns)) {
+        Ok(b) => b,
+        // Not followed: Newton straight from the previous state, a
+        // natural continuation step.
+        Err(e) => {
+            return solver.solve(op, Some(start.unknowns)).map(Some).map_err(|f| {
+                format!("the branch of the previous point's state could not be followed here: {e}; Newton from that state: {f}")
+            })
+        }
+    };
+    // The branch up to its first turning point: a step across `end` there
+    // means the branch reaches this point (an arclength step may overshoot
+    // to a fold just beyond it before turning back).
+    let before = branch
+        .turning_points
+        .first()
+        .map_or(branch.points.len(), |&k| k + 1);
+    let reached = branch.points[..before].windows(2).find_map(|w| {
+        let (a, b) = (w[0].parameter - end, w[1].parameter - end);
+        (a * b <= 0.0).then(|| if a.abs() <= b.abs() { &w[0] } else { &w[1] })
+    });
+    match (reached, branch.turning_points.is_empty()) {
+        (Some(p), _) => solver
+            .solve(op, Some(&p.unknowns))
+            .map(Some)
+            .map_err(|e| e.to_string()),
+        (None, false) => Ok(None),
+        (None, true) => Err(format!(
+            "the branch of the previous point's state ends short of this point: {}",
+            branch
+                .end_error
+                .as_deref()
+                .unwrap_or("the continuation's step limit")
+        )),
+    }
+}
+
+/// A steady point: along the branch of a steady cycle's previous state
+/// when it reaches this point, else cold as a single point (the state
+/// jumped); the result and the state's unknowns.
+fn steady(
+    p: &StudyPoint,
+    stability: bool,
+    start: Option<SteadyStart>,
+) -> Result<(PointResult, Vec<f64>), String> {
     let model = Model::build(&p.scenario).map_err(|e| e.to_string())?;
     let op = OperatingPoint::from_scenario(&p.scenario);
     let mut solver =
         SteadySolver::new(&model, SteadyOptions::default()).map_err(|e| e.to_string())?;
-    let st = match op.load {
+    let warm = match &start {
+        Some(s) => follow_branch(&mut solver, &op, s)?,
+        None => None,
+    };
+    let jumped = start.as_ref().map(|_| warm.is_none());
+    let st = match (warm, op.load) {
+        (Some(st), _) => Ok(st),
         // Cold start, as `usm steady` finds a single point.
-        SteadyLoad::Torque { .. } => solver.solve_swept_down(&op, 5e3),
+        (None, SteadyLoad::Torque { .. }) => solver.solve_swept_down(&op, 5e3),
         // A prescribed speed swept down in frequency can land on the rig-driven
         // low-amplitude branch (measured: -1.42 N m at 200 rpm on
         // usr60-operation); as `usm steady --sweep-speed` does, start at no
         // load and continue in speed to the target.
-        SteadyLoad::Speed { speed_rpm } => speed_point(&mut solver, &op, speed_rpm),
+        (None, SteadyLoad::Speed { speed_rpm }) => speed_point(&mut solver, &op, speed_rpm),
     }
     .map_err(|e| e.to_string())?;
     let r = &st.report;
+    let y = &r.current_a;
+    let cycle = p.chain.is_some();
     let mut result = PointResult {
+        reactive_power_var: cycle.then_some(r.reactive_power_var),
+        admittance_s: cycle.then(|| y.admittance_re_s.hypot(y.admittance_im_s)),
+        admittance_phase_deg: cycle
+            .then(|| y.admittance_im_s.atan2(y.admittance_re_s).to_degrees()),
+        jumped,
         speed_rpm: Some(r.speed_rpm),
         torque_nm: Some(r.torque_nm),
         operating_amplitude_m: Some(r.operating_amplitude_m),
@@ -1346,7 +1512,7 @@ fn steady(p: &StudyPoint, stability: bool) -> Result<PointResult, String> {
         result.stable = Some(s.stable);
         result.largest_growth_rate_per_s = Some(s.largest_growth_rate_per_s);
     }
-    Ok(result)
+    Ok((result, st.unknowns))
 }
 
 fn speed_point(
@@ -1397,19 +1563,37 @@ pub fn run_point(study: &Study, p: &StudyPoint, out: &Path) -> Result<PointFile,
     let toml_path = dir.join(format!("{}.toml", p.key));
     std::fs::write(&toml_path, &p.toml)
         .map_err(|e| format!("cannot write {}: {e}", toml_path.display()))?;
-    let warm_start = cycle_warm_start(study, p, out)?;
     let t0 = std::time::Instant::now();
-    let result = match study.engine {
-        Engine::Transient => transient(p, out, warm_start),
-        Engine::Steady => steady(p, study.stability),
-    }
-    .unwrap_or_else(|e| PointResult::failed(p, e));
+    let (result, steady_unknowns) = match study.engine {
+        Engine::Transient => {
+            let warm_start = cycle_warm_start(study, p, out)?;
+            (transient(p, out, warm_start), None)
+        }
+        Engine::Steady => {
+            let guess = steady_warm_start(study, p, out)?;
+            let start = guess.as_ref().map(|(u, from)| SteadyStart {
+                unknowns: u,
+                parameter: match study.protocol {
+                    Protocol::SpeedCycle => crate::steady::continuation::Parameter::SpeedRpm,
+                    _ => crate::steady::continuation::Parameter::FrequencyHz,
+                },
+                from: *from,
+            });
+            match steady(p, study.stability, start) {
+                // A cycle's state goes on to the next point.
+                Ok((r, u)) => (Ok(r), p.chain.map(|_| u)),
+                Err(e) => (Err(e), None),
+            }
+        }
+    };
+    let result = result.unwrap_or_else(|e| PointResult::failed(p, e));
     let file = PointFile {
         usm_version: env!("CARGO_PKG_VERSION").into(),
         engine: study.engine,
         wall_s: t0.elapsed().as_secs_f64(),
         result,
         scenario_toml: p.toml.clone(),
+        steady_unknowns,
     };
     let path = point_json(out, p);
     // Written whole then renamed: a killed study leaves no half file.
@@ -1592,6 +1776,10 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
     if transient {
         s.push_str("settled,settle_time_s,");
     }
+    let steady_cycle = cycle && !transient;
+    if steady_cycle {
+        s.push_str("jumped,");
+    }
     s.push_str("error\n");
     for r in rows {
         s.push_str(&format!("{},{}", r.index, r.key));
@@ -1636,6 +1824,9 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
         }
         if transient {
             cells.extend([opt(&r.settled), opt(&r.settle_time_s)]);
+        }
+        if steady_cycle {
+            cells.push(opt(&r.jumped));
         }
         cells.push(
             r.error

@@ -930,3 +930,51 @@ fn steady_speed_cycle_points_are_the_single_point_states() {
     assert!(num(h, "largest_abs_difference_nm") < 1e-7, "{h}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Two `usm study` runs into one folder would write the same points' files
+/// at once: the second is refused while the first runs (naming its pid),
+/// the first finishes normally and removes its lock, and a lock left by a
+/// process that is gone (killed) is taken over.
+#[test]
+fn a_second_study_into_the_same_folder_is_refused_while_one_runs() {
+    let dir = tmp("lock");
+    // Two transient points of 1 ms: seconds of work.
+    let file = study(
+        &dir,
+        "t.toml",
+        &TRANSIENT.replace("duration_s = 1e-4", "duration_s = 1e-3"),
+    );
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_usm"))
+        .args(["study", &file, "--out", o, "--quiet", "--jobs", "1"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let lock = out.join(".usm-study.lock");
+    let t0 = std::time::Instant::now();
+    while !lock.is_file() {
+        assert!(t0.elapsed().as_secs() < 60, "no lock appeared");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let (code, stdout, err) = usm(&["study", &file, "--out", o]);
+    assert_eq!(code, 2, "{stdout}{err}");
+    assert!(
+        err.contains(&format!(
+            "another usm study (pid {}) is running into this folder",
+            first.id()
+        )),
+        "{err}"
+    );
+    assert!(first.wait().unwrap().success());
+    assert!(!lock.exists(), "the lock outlived its run");
+    // A stale lock: the pid of a process that has exited.
+    let mut gone = std::process::Command::new("true").spawn().unwrap();
+    gone.wait().unwrap();
+    std::fs::write(&lock, format!("{}\n", gone.id())).unwrap();
+    let (code, again, err) = usm(&["study", &file, "--out", o]);
+    assert_eq!(code, 0, "{again}{err}");
+    assert_eq!(again.matches(" cached: ").count(), 2, "{again}");
+    assert!(!lock.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -177,12 +177,73 @@ struct Timing {
 
 /// Solves every point (those not stored) with `jobs` at once and writes the
 /// summary; the rows and the timing of the points.
+/// `OUT/.usm-study.lock`, holding the pid of the `usm study` that runs
+/// into OUT: two runs into one folder would write the same points' files
+/// at once (measured: both corrupt the MCAPs they share). A lock whose
+/// process is gone (killed) is taken over. Removed when dropped.
+struct OutLock {
+    path: PathBuf,
+}
+
+impl OutLock {
+    fn take(out: &Path) -> Result<Self, CliError> {
+        std::fs::create_dir_all(out)
+            .map_err(|e| CliError::Runtime(format!("cannot create {}: {e}", out.display())))?;
+        let path = out.join(".usm-study.lock");
+        let me = std::process::id();
+        let write = |p: &Path| {
+            std::fs::write(p, format!("{me}\n"))
+                .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", p.display())))
+        };
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(_) => write(&path)?,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let holder = std::fs::read_to_string(&path)
+                    .ok()
+                    .and_then(|s| s.trim().parse::<u32>().ok());
+                // Alive: its /proc entry exists and is not a zombie.
+                let alive = |pid: u32| {
+                    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                        .ok()
+                        .and_then(|s| s.rsplit(')').next().map(|r| r.trim_start().to_string()))
+                        .is_some_and(|r| !r.starts_with('Z'))
+                };
+                if let Some(pid) = holder.filter(|&p| p != me && alive(p)) {
+                    return Err(CliError::Input(format!(
+                        "{}: another usm study (pid {pid}) is running into this folder; wait for it, or give this run another --out (a stale lock of a process that is gone is taken over)",
+                        out.display()
+                    )));
+                }
+                write(&path)?;
+            }
+            Err(e) => {
+                return Err(CliError::Runtime(format!(
+                    "cannot create {}: {e}",
+                    path.display()
+                )))
+            }
+        }
+        Ok(Self { path })
+    }
+}
+
+impl Drop for OutLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 fn run_all(
     study: &Study,
     out: &Path,
     jobs: usize,
     quiet: bool,
 ) -> Result<(Vec<PointResult>, Timing), CliError> {
+    let _lock = OutLock::take(out)?;
     let n = study.points.len();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)

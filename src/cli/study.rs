@@ -530,29 +530,31 @@ fn write_summary(
     let csv = out.join("summary.csv");
     std::fs::write(&csv, crate::study::summary_csv(study, &rows))
         .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", csv.display())))?;
+    // Each chain's summary, computed once: the only chain's is the top level.
+    let chains = crate::study::chain_summaries(study, &rows);
+    for c in &chains {
+        let label = study.chains[c.chain].label();
+        if !label.is_empty() {
+            println!("chain {}: {label}", c.chain);
+        }
+        print_chain(c);
+    }
+    let (hysteresis, resonance) = match chains.as_slice() {
+        [one] => (one.hysteresis.clone(), one.resonance.clone()),
+        _ => (None, None),
+    };
     let summary = Summary {
         study: study.name.clone(),
         engine: study.engine,
         protocol: study.protocol,
         base: study.base_label.clone(),
         usm_version: env!("CARGO_PKG_VERSION").into(),
-        hysteresis: crate::study::hysteresis(study, &rows),
-        resonance: crate::study::resonance_summary(study, &rows),
-        chains: if study.chains.len() > 1 {
-            crate::study::chain_summaries(study, &rows)
-        } else {
-            Vec::new()
-        },
+        hysteresis,
+        resonance,
+        chains: if chains.len() > 1 { chains } else { Vec::new() },
         points: rows,
         missing,
     };
-    for c in crate::study::chain_summaries(study, &summary.points) {
-        let label = study.chains[c.chain].label();
-        if !label.is_empty() {
-            println!("chain {}: {label}", c.chain);
-        }
-        print_chain(&c);
-    }
     let json = out.join("summary.json");
     std::fs::write(
         &json,

@@ -1684,28 +1684,6 @@ pub struct Hysteresis {
     pub largest_at_speed_rpm: Option<f64>,
 }
 
-/// The only chain's, for a cycle study without families.
-fn single<T>(
-    study: &Study,
-    rows: &[PointResult],
-    f: fn(&Study, &Chain, &[PointResult]) -> Option<T>,
-) -> Option<T> {
-    match study.chains.as_slice() {
-        [c] => f(study, c, rows),
-        _ => None,
-    }
-}
-
-/// The speed cycle's hysteresis of a study with one chain.
-pub fn hysteresis(study: &Study, rows: &[PointResult]) -> Option<Hysteresis> {
-    single(study, rows, hysteresis_of)
-}
-
-/// The resonance summary of a study with one chain.
-pub fn resonance_summary(study: &Study, rows: &[PointResult]) -> Option<ResonanceSummary> {
-    single(study, rows, |s, _, r| resonance_of(s, r))
-}
-
 /// A speed cycle's hysteresis from the rows that succeeded: each down
 /// point paired with the up point of the same prescribed speed.
 fn hysteresis_of(study: &Study, chain: &Chain, rows: &[PointResult]) -> Option<Hysteresis> {

@@ -17,7 +17,7 @@ fn usm(args: &[&str]) -> (i32, String) {
 
 #[test]
 fn bad_inputs_give_one_line_errors() {
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 8] = [
         (
             &["--direction", "sideways", "--sweep-speed", "1..2"],
             "--direction = sideways",
@@ -26,6 +26,18 @@ fn bad_inputs_give_one_line_errors() {
         (&["--sweep-frequency", "abc"], "--sweep-frequency = abc"),
         (&["--points", "1", "--sweep-speed", "1..2"], "--points = 1"),
         (&["--frequency-hz=-5"], "`frequency_hz` = -5"),
+        (
+            &["--stability", "--stability-modes", "0"],
+            "--stability-modes = 0",
+        ),
+        (
+            &["--stability", "--stability-steps", "0"],
+            "--stability-steps = 0",
+        ),
+        (
+            &["--stability", "--stability-points", "0"],
+            "--stability-points = 0",
+        ),
     ];
     for (args, needle) in cases {
         let (code, err) = usm(args);
@@ -89,4 +101,39 @@ fn reference_points_are_checked_and_drawn() {
     let amplitude = std::fs::read_to_string(plots.join("resonance-amplitude.svg")).unwrap();
     assert!(speed.contains("measured") && !amplitude.contains("measured"));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--stability-modes N` lists the N modes of largest growth (the default 8
+/// are the first 8 of them: the list is one ordering, cut).
+#[test]
+fn stability_modes_sets_how_many_modes_are_listed() {
+    let modes = |n: Option<&str>| -> Vec<f64> {
+        let mut args = vec!["--stability", "--json"];
+        if let Some(n) = n {
+            args.extend(["--stability-modes", n]);
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_usm"))
+            .arg("steady")
+            .args(&args)
+            .output()
+            .expect("usm runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["stability"]["modes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["growth_rate_per_s"].as_f64().unwrap())
+            .collect()
+    };
+    let default = modes(None);
+    let more = modes(Some("20"));
+    assert_eq!((default.len(), more.len()), (8, 20));
+    assert!(more.windows(2).all(|w| w[0] >= w[1]), "{more:?}");
+    // The same solve and map: the same numbers, to the bit.
+    assert_eq!(default[..], more[..8]);
 }

@@ -71,6 +71,35 @@ pub(super) struct SteadyArgs {
     /// (default 8; the growth rates change by ~3e-4 relative at 16).
     #[arg(long)]
     stability_steps: Option<usize>,
+    /// Modes the stability analysis reports, largest growth first (default
+    /// 8); a full-ring squeal study lists every ring order's pairs.
+    #[arg(long)]
+    stability_modes: Option<usize>,
+}
+
+/// The stability analysis' options from the command line, checked before
+/// any solve.
+fn stability_options(args: &SteadyArgs) -> Result<StabilityOptions, CliError> {
+    let mut options = StabilityOptions {
+        layer_points: args.stability_points,
+        ..Default::default()
+    };
+    for (flag, value) in [
+        ("--stability-points", args.stability_points),
+        ("--stability-steps", args.stability_steps),
+        ("--stability-modes", args.stability_modes),
+    ] {
+        if value == Some(0) {
+            return Err(CliError::Input(format!("{flag} = 0: must be at least 1")));
+        }
+    }
+    if let Some(steps) = args.stability_steps {
+        options.steps_per_shift = steps;
+    }
+    if let Some(modes) = args.stability_modes {
+        options.reported_modes = modes;
+    }
+    Ok(options)
 }
 
 fn parse_range(name: &str, text: &str) -> Result<(f64, f64), CliError> {
@@ -141,8 +170,7 @@ fn branch_stability(
     solver: &mut SteadySolver,
     start_op: &OperatingPoint,
     branch: &Branch,
-    points: Option<usize>,
-    steps: Option<usize>,
+    options: &StabilityOptions,
     quiet: bool,
 ) -> Result<Vec<PointStability>, CliError> {
     use rayon::prelude::*;
@@ -169,7 +197,7 @@ fn branch_stability(
         .par_iter()
         .map(|st| {
             let r = match st {
-                Ok(st) => stability_of(model, st, points, steps).map_err(|e| match e {
+                Ok(st) => stability_of(model, st, options).map_err(|e| match e {
                     CliError::Input(m) | CliError::Runtime(m) => m,
                 }),
                 Err(e) => Err(e.clone()),
@@ -217,6 +245,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         op.load = SteadyLoad::Torque { torque_nm: t };
     }
     op.validate().map_err(super::input)?;
+    let floquet_options = stability_options(&args)?;
     if args.points < 2 {
         return Err(CliError::Input(format!(
             "--points = {}: must be at least 2",
@@ -269,7 +298,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             }
         }
         if args.stability {
-            let stability = stability_of(&model, &st, args.stability_points, args.stability_steps)?;
+            let stability = stability_of(&model, &st, &floquet_options)?;
             #[derive(serde::Serialize)]
             struct PointWithStability<'a> {
                 #[serde(flatten)]
@@ -338,8 +367,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             &mut solver,
             &start_op,
             &branch,
-            args.stability_points,
-            args.stability_steps,
+            &floquet_options,
             args.json,
         )?
     } else {
@@ -381,27 +409,9 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
 fn stability_of(
     model: &Model,
     st: &crate::steady::SteadyState,
-    points: Option<usize>,
-    steps: Option<usize>,
+    options: &StabilityOptions,
 ) -> Result<StabilityReport, CliError> {
-    if points == Some(0) {
-        return Err(CliError::Input(
-            "--stability-points = 0: must be at least 1".into(),
-        ));
-    }
-    let mut options = StabilityOptions {
-        layer_points: points,
-        ..Default::default()
-    };
-    if let Some(steps) = steps {
-        if steps == 0 {
-            return Err(CliError::Input(
-                "--stability-steps = 0: must be at least 1".into(),
-            ));
-        }
-        options.steps_per_shift = steps;
-    }
-    crate::steady::stability::analyze(model, st, &options).map_err(super::input)
+    crate::steady::stability::analyze(model, st, options).map_err(super::input)
 }
 
 fn stability_text(s: &StabilityReport) -> String {

@@ -45,6 +45,11 @@ fn study(dir: &Path, name: &str, body: &str) -> String {
 
 /// The speed `usm steady` gives on usr60-operation at 41 kHz and `torque_nm`.
 fn steady_speed_rpm(torque_nm: f64) -> f64 {
+    num(&steady_point(torque_nm), "speed_rpm")
+}
+
+/// `usm steady --json` on usr60-operation at 41 kHz and `torque_nm`.
+fn steady_point(torque_nm: f64) -> Value {
     let base = format!("{ROOT}/scenarios/usr60-operation.toml");
     let t = torque_nm.to_string();
     let (code, o, e) = usm(&[
@@ -57,8 +62,7 @@ fn steady_speed_rpm(torque_nm: f64) -> f64 {
         "--json",
     ]);
     assert_eq!(code, 0, "{o}{e}");
-    let v: Value = serde_json::from_str(&o).unwrap();
-    num(&v, "speed_rpm")
+    serde_json::from_str(&o).unwrap()
 }
 
 fn summary(out: &Path) -> Value {
@@ -494,7 +498,8 @@ fn bad_study_inputs_name_the_field() {
 fn steady_speed_point_matches_the_torque_point() {
     let dir = tmp("speed");
     // The speed `usm steady` finds at 0.3 N m, prescribed to the rig.
-    let speed = steady_speed_rpm(0.3);
+    let single = steady_point(0.3);
+    let speed = num(&single, "speed_rpm");
     let file = study(
         &dir,
         "v.toml",
@@ -517,6 +522,25 @@ fn steady_speed_point_matches_the_torque_point() {
     assert!((t - 0.3).abs() < 1e-6, "{t}");
     assert!(p["stable"].is_boolean(), "{p}");
     assert!(num(p, "largest_growth_rate_per_s").is_finite());
+    // The same state: its contact fraction to the torque's 1e-6.
+    let (c, c1) = (num(p, "contact_fraction"), num(&single, "contact_fraction"));
+    assert!((c - c1).abs() < 1e-6 * c1, "{c} vs {c1}");
+    // Stability computed: the growth against the swept speed and against
+    // the contact fraction (the quantity its boundary follows).
+    for stem in [
+        "largest_growth_rate-vs-speed_rpm",
+        "largest_growth_rate-vs-contact_fraction",
+    ] {
+        for ext in ["svg", "png"] {
+            let f = out.join("plots").join(format!("{stem}.{ext}"));
+            assert!(f.metadata().is_ok_and(|m| m.len() > 0), "{}", f.display());
+        }
+    }
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        csv.lines().next().unwrap().contains(",contact_fraction,"),
+        "{csv}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

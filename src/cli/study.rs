@@ -794,18 +794,47 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
             None => groups.push((label, vec![r])),
         }
     }
-    let mut written = 0;
-    for (stem, y_label, f) in ys {
+    let mut ys = ys;
+    let growth: Extract = |r| r.largest_growth_rate_per_s;
+    if rows.iter().any(|r| growth(r).is_some()) {
+        ys.push(("largest_growth_rate", "largest growth rate [1/s]", growth));
+    }
+    // (x axis name, y stem, y label, y): against the swept parameter ...
+    let mut figures: Vec<(String, &str, &str, Extract)> = ys
+        .into_iter()
         // The same quantity swept and plotted says nothing.
-        if stem == pname {
-            continue;
+        .filter(|(stem, _, _)| *stem != pname)
+        .map(|(stem, y_label, f)| (pname.clone(), stem, y_label, f))
+        .collect();
+    // ... and, where the Floquet analysis ran on steady states, the growth
+    // against the contact fraction, the quantity its stability boundary
+    // follows (docs/squeal.md).
+    if rows
+        .iter()
+        .any(|r| growth(r).is_some() && r.contact_fraction.is_some())
+    {
+        figures.push((
+            "contact_fraction".into(),
+            "largest_growth_rate",
+            "largest growth rate [1/s]",
+            growth,
+        ));
+    }
+    let x_of = |x_name: &str, r: &PointResult| {
+        if x_name == pname {
+            r.inputs[primary].1.as_f64()
+        } else {
+            r.contact_fraction
         }
+    };
+    let mut written = 0;
+    for (x_name, stem, y_label, f) in figures {
         let series: Vec<(String, Vec<(f64, f64)>)> = groups
             .iter()
             .map(|(l, g)| {
                 let mut pts: Vec<(f64, f64)> = g
                     .iter()
-                    .filter_map(|r| Some((r.inputs[primary].1.as_f64()?, f(r)?)))
+                    .filter_map(|r| Some((x_of(&x_name, r)?, f(r)?)))
                     .filter(|(x, y)| x.is_finite() && y.is_finite())
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -816,9 +845,9 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
         if series.is_empty() {
             continue;
         }
-        let title = format!("{}: {stem} against {pname}", study.name);
-        let stem_path = dir.join(format!("{stem}-vs-{pname}"));
-        let x_label = parameter_label(&pname);
+        let title = format!("{}: {stem} against {x_name}", study.name);
+        let stem_path = dir.join(format!("{stem}-vs-{x_name}"));
+        let x_label = parameter_label(&x_name);
         written += svg_and_png!(&stem_path, |root| draw(
             root, &title, &x_label, y_label, &series
         ))

@@ -1053,6 +1053,11 @@ pub struct PointResult {
     pub efficiency: Option<f64>,
     pub stable: Option<bool>,
     pub largest_growth_rate_per_s: Option<f64>,
+    /// Steady: the fraction of the wavelength in contact (the Floquet
+    /// analysis finds the sub-harmonic pairs stable above about 0.4,
+    /// docs/squeal.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact_fraction: Option<f64>,
     /// Transient: start of the window the means are taken over (s).
     pub window_from_s: Option<f64>,
     /// speed_cycle: "down" or "up" (the row's index is its place in the cycle).
@@ -1152,6 +1157,7 @@ impl PointResult {
             efficiency: None,
             stable: None,
             largest_growth_rate_per_s: None,
+            contact_fraction: None,
             window_from_s: None,
             path: p.path.clone(),
             chain: p.chain,
@@ -1504,6 +1510,7 @@ fn steady(
         input_power_w: Some(r.active_power_w),
         output_power_w: Some(r.output_power_w),
         efficiency: Some(r.efficiency),
+        contact_fraction: Some(r.contact_fraction),
         ..PointResult::empty(p)
     };
     if stability {
@@ -1753,6 +1760,8 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
     let transient = study.engine == Engine::Transient;
     if transient {
         s.push_str("settled,settle_time_s,");
+    } else {
+        s.push_str("contact_fraction,");
     }
     let steady_cycle = cycle && !transient;
     if steady_cycle {
@@ -1802,6 +1811,8 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
         }
         if transient {
             cells.extend([opt(&r.settled), opt(&r.settle_time_s)]);
+        } else {
+            cells.push(opt(&r.contact_fraction));
         }
         if steady_cycle {
             cells.push(opt(&r.jumped));

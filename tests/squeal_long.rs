@@ -227,6 +227,53 @@ fn the_whole_ring_holds_the_third_rings_pair_and_pairs_of_every_order() {
         new_orders > 0,
         "no pair of orders other than multiples of 3 grows"
     );
+
+    // In time: the whole ring started on that state, every order seeded at
+    // 1 pm; each new pair's stator order grows, fitted while the pairs are
+    // still small (to 1.5 ms: below 1 % of the operating amplitude, so
+    // still linear) and from 0.6 ms, once the pair has outgrown the slower
+    // modes its order shares (stator order 5 is also in the (4, 5) mode,
+    // 1653 1/s: fitted from the start, the rate comes out 3.9 % low). The
+    // (7, 2) pair agrees with the Floquet rate as the preset's pair does
+    // (2 %, squeal_long above; measured 0.25 %). The (5, 4) pair grows
+    // 2.3-3.0 % slower in time than the Floquet map says (6309-6360
+    // against 6507 1/s, the map converged in steps and points to 1e-3), a
+    // gap not explained yet (docs/squeal.md): asserted to stay below 5 %.
+    let mut sc = st9.scenario(&full.scenario);
+    sc.initial.seed = Some(1);
+    sc.initial.perturbation_m = 1e-12;
+    sc.simulation.duration_s = 1.5e-3;
+    let started = Model::build(&sc).unwrap();
+    let tr = run_and_analyze(
+        &started,
+        RunOptions::from_model(&started),
+        "squeal-full-ring",
+        0.6e-3,
+        1.5e-3,
+    );
+    let mut rates = Vec::new();
+    for (s_order, r_order) in [(5, 4), (7, 2)] {
+        let mode = f9
+            .modes
+            .iter()
+            .find(|m| ring_orders(&full, m) == (s_order, r_order))
+            .expect("the pair is among the Floquet modes");
+        let h = tr
+            .harmonics
+            .iter()
+            .find(|h| h.body == "stator" && h.harmonic == s_order)
+            .unwrap();
+        println!(
+            "pair ({s_order}, {r_order}): Floquet {:.1} 1/s, transient stator {s_order} {:?} 1/s (window {:.1} 1/s), {:.3e} m at the end",
+            mode.growth_rate_per_s, h.growth_rate_1_s, h.rate_1_s, h.last_m
+        );
+        rates.push((h.growth_rate_1_s, mode.growth_rate_per_s));
+    }
+    for ((rate, floquet), tolerance) in rates.into_iter().zip([0.05, 0.02]) {
+        let rate = rate.expect("the pair's stator order grows");
+        assert!(rate > 0.0);
+        assert!(rel(rate, floquet) < tolerance, "{rate} vs {floquet}");
+    }
 }
 
 /// The stable window (400 V, 250 N, 0.1 N m at 43.5 kHz: docs/squeal.md,

@@ -235,10 +235,13 @@ fn the_whole_ring_holds_the_third_rings_pair_and_pairs_of_every_order() {
     // modes its order shares (stator order 5 is also in the (4, 5) mode,
     // 1653 1/s: fitted from the start, the rate comes out 3.9 % low). The
     // (7, 2) pair agrees with the Floquet rate as the preset's pair does
-    // (2 %, squeal_long above; measured 0.25 %). The (5, 4) pair grows
-    // 2.3-3.0 % slower in time than the Floquet map says (6309-6360
-    // against 6507 1/s, the map converged in steps and points to 1e-3), a
-    // gap not explained yet (docs/squeal.md): asserted to stay below 5 %.
+    // (2 %, squeal_long above; measured 0.25 %). The (5, 4) pair, 80 % in
+    // the layer points, grows 2.3-3.0 % slower in time: the transient's
+    // rotor drifts from the steady 171.4 to 178-180 rpm (the layer points'
+    // first-order error under load), and at 128 points per wavelength the
+    // drift and the gap halve (175.3 rpm, 1.3 %; docs/squeal.md): a
+    // first-order error of the 64 points the test runs, asserted below 5 %
+    // (measured 3.0 % here).
     let mut sc = st9.scenario(&full.scenario);
     sc.initial.seed = Some(1);
     sc.initial.perturbation_m = 1e-12;

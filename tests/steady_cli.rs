@@ -137,3 +137,33 @@ fn stability_modes_sets_how_many_modes_are_listed() {
     // The same solve and map: the same numbers, to the bit.
     assert_eq!(default[..], more[..8]);
 }
+
+/// `--stability` with `--plot` on a sweep adds the largest growth rate
+/// along the branch and against the contact fraction.
+#[test]
+fn a_sweep_with_stability_plots_the_growth_rate() {
+    let dir = std::env::temp_dir().join(format!("usm-steady-growth-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Command::new(env!("CARGO_BIN_EXE_usm"))
+        .args(["steady", "--sweep-speed", "300..280", "--points", "2"])
+        .args(["--stability", "--plot", dir.to_str().unwrap()])
+        .output()
+        .expect("usm runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (stem, axis) in [
+        ("stability-growth", "speed [rpm]"),
+        ("stability-growth-vs-contact", "contact fraction"),
+    ] {
+        let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+        assert!(
+            svg.contains(axis) && svg.contains("largest growth rate"),
+            "{stem}"
+        );
+        assert!(dir.join(format!("{stem}.png")).metadata().unwrap().len() > 0);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -396,7 +396,12 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     }
     if let Some(dir) = &args.plot {
         let stable: Vec<Option<bool>> = out.stability.iter().map(|s| s.stable).collect();
-        for f in plot_branch(&branch, &stable, &references, dir)? {
+        let growth: Vec<Option<f64>> = out
+            .stability
+            .iter()
+            .map(|s| s.largest_growth_rate_per_s)
+            .collect();
+        for f in plot_branch(&branch, &stable, &growth, &references, dir)? {
             if !args.json {
                 println!("wrote {}", f.display());
             }
@@ -763,6 +768,7 @@ impl Reference {
 fn plot_branch(
     branch: &Branch,
     stable: &[Option<bool>],
+    growth: &[Option<f64>],
     references: &[Reference],
     dir: &Path,
 ) -> Result<Vec<PathBuf>, CliError> {
@@ -828,6 +834,57 @@ fn plot_branch(
             stable,
             &refs
         )));
+    }
+    // With the stability computed: the largest growth rate along the
+    // branch, against the swept parameter and against the contact fraction
+    // (the quantity the sub-harmonic pairs' boundary follows,
+    // docs/squeal.md). Points without a verdict are left out.
+    let kept: Vec<usize> = (0..pts.len())
+        .filter(|&i| growth.get(i).copied().flatten().is_some_and(f64::is_finite))
+        .collect();
+    if !kept.is_empty() {
+        type X = fn(&crate::steady::continuation::BranchPoint) -> f64;
+        let along: (&str, X) = match branch.parameter {
+            Parameter::SpeedRpm => ("speed [rpm]", |p| p.report.speed_rpm),
+            Parameter::FrequencyHz => ("frequency [kHz]", |p| p.parameter * 1e-3),
+        };
+        let verdicts: Vec<Option<bool>> = kept
+            .iter()
+            .map(|&i| stable.get(i).copied().flatten())
+            .collect();
+        let kept_marks: Vec<usize> = kept
+            .iter()
+            .enumerate()
+            .filter(|(_, i)| marks.contains(i))
+            .map(|(k, _)| k)
+            .collect();
+        let contact: X = |p| p.report.contact_fraction;
+        for (file, title, (xl, x)) in [
+            (
+                "stability-growth",
+                "Largest Floquet growth rate along the branch",
+                along,
+            ),
+            (
+                "stability-growth-vs-contact",
+                "Largest Floquet growth rate against the contact fraction",
+                ("contact fraction", contact),
+            ),
+        ] {
+            let data: Vec<(f64, f64)> = kept
+                .iter()
+                .map(|&i| (x(&pts[i]), growth[i].unwrap_or(f64::NAN)))
+                .collect();
+            let stem = dir.join(file);
+            written.extend(svg_and_png!(&stem, |root| draw(
+                root,
+                (title, xl, "largest growth rate [1/s]"),
+                &data,
+                &kept_marks,
+                &verdicts,
+                &[]
+            )));
+        }
     }
     Ok(written)
 }

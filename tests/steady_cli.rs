@@ -15,6 +15,21 @@ fn usm(args: &[&str]) -> (i32, String) {
     )
 }
 
+/// `usm steady ARGS`, which must succeed.
+fn steady_ok(args: &[&str]) -> std::process::Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_usm"))
+        .arg("steady")
+        .args(args)
+        .output()
+        .expect("usm runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 #[test]
 fn bad_inputs_give_one_line_errors() {
     let cases: [(&[&str], &str); 8] = [
@@ -112,16 +127,7 @@ fn stability_modes_sets_how_many_modes_are_listed() {
         if let Some(n) = n {
             args.extend(["--stability-modes", n]);
         }
-        let out = Command::new(env!("CARGO_BIN_EXE_usm"))
-            .arg("steady")
-            .args(&args)
-            .output()
-            .expect("usm runs");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = steady_ok(&args);
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         v["stability"]["modes"]
             .as_array()
@@ -144,16 +150,15 @@ fn stability_modes_sets_how_many_modes_are_listed() {
 fn a_sweep_with_stability_plots_the_growth_rate() {
     let dir = std::env::temp_dir().join(format!("usm-steady-growth-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let out = Command::new(env!("CARGO_BIN_EXE_usm"))
-        .args(["steady", "--sweep-speed", "300..280", "--points", "2"])
-        .args(["--stability", "--plot", dir.to_str().unwrap()])
-        .output()
-        .expect("usm runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    steady_ok(&[
+        "--sweep-speed",
+        "300..280",
+        "--points",
+        "2",
+        "--stability",
+        "--plot",
+        dir.to_str().unwrap(),
+    ]);
     for (stem, axis) in [
         ("stability-growth", "speed [rpm]"),
         ("stability-growth-vs-contact", "contact fraction"),

@@ -839,8 +839,9 @@ fn plot_branch(
     // branch, against the swept parameter and against the contact fraction
     // (the quantity the sub-harmonic pairs' boundary follows,
     // docs/squeal.md). Points without a verdict are left out.
-    let kept: Vec<usize> = (0..pts.len())
-        .filter(|&i| growth.get(i).copied().flatten().is_some_and(f64::is_finite))
+    let kept: Vec<(usize, f64)> = (0..pts.len())
+        .filter_map(|i| Some((i, growth.get(i).copied().flatten()?)))
+        .filter(|(_, g)| g.is_finite())
         .collect();
     if !kept.is_empty() {
         type X = fn(&crate::steady::continuation::BranchPoint) -> f64;
@@ -850,12 +851,12 @@ fn plot_branch(
         };
         let verdicts: Vec<Option<bool>> = kept
             .iter()
-            .map(|&i| stable.get(i).copied().flatten())
+            .map(|&(i, _)| stable.get(i).copied().flatten())
             .collect();
         let kept_marks: Vec<usize> = kept
             .iter()
             .enumerate()
-            .filter(|(_, i)| marks.contains(i))
+            .filter(|(_, (i, _))| marks.contains(i))
             .map(|(k, _)| k)
             .collect();
         let contact: X = |p| p.report.contact_fraction;
@@ -871,10 +872,7 @@ fn plot_branch(
                 ("contact fraction", contact),
             ),
         ] {
-            let data: Vec<(f64, f64)> = kept
-                .iter()
-                .map(|&i| (x(&pts[i]), growth[i].unwrap_or(f64::NAN)))
-                .collect();
+            let data: Vec<(f64, f64)> = kept.iter().map(|&(i, g)| (x(&pts[i]), g)).collect();
             let stem = dir.join(file);
             written.extend(svg_and_png!(&stem, |root| draw(
                 root,

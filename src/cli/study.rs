@@ -720,6 +720,16 @@ fn slurm(args: &StudyArgs, study: &Study, out: &Path, dir: &Path) -> Result<(), 
 
 type Extract = fn(&PointResult) -> Option<f64>;
 
+/// One summary figure: `y` against the swept input (`x` None) or against
+/// another result.
+struct Figure {
+    x_name: String,
+    x: Option<Extract>,
+    stem: &'static str,
+    y_label: &'static str,
+    y: Extract,
+}
+
 /// Axis label of a swept parameter, with its unit.
 fn parameter_label(p: &str) -> String {
     let unit = match p {
@@ -799,12 +809,18 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
     if rows.iter().any(|r| growth(r).is_some()) {
         ys.push(("largest_growth_rate", "largest growth rate [1/s]", growth));
     }
-    // (x axis name, y stem, y label, y): against the swept parameter ...
-    let mut figures: Vec<(String, &str, &str, Extract)> = ys
+    // Against the swept parameter ...
+    let mut figures: Vec<Figure> = ys
         .into_iter()
         // The same quantity swept and plotted says nothing.
         .filter(|(stem, _, _)| *stem != pname)
-        .map(|(stem, y_label, f)| (pname.clone(), stem, y_label, f))
+        .map(|(stem, y_label, y)| Figure {
+            x_name: pname.clone(),
+            x: None,
+            stem,
+            y_label,
+            y,
+        })
         .collect();
     // ... and, where the Floquet analysis ran on steady states, the growth
     // against the contact fraction, the quantity its stability boundary
@@ -813,28 +829,33 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
         .iter()
         .any(|r| growth(r).is_some() && r.contact_fraction.is_some())
     {
-        figures.push((
-            "contact_fraction".into(),
-            "largest_growth_rate",
-            "largest growth rate [1/s]",
-            growth,
-        ));
+        figures.push(Figure {
+            x_name: "contact_fraction".into(),
+            x: Some(|r| r.contact_fraction),
+            stem: "largest_growth_rate",
+            y_label: "largest growth rate [1/s]",
+            y: growth,
+        });
     }
-    let x_of = |x_name: &str, r: &PointResult| {
-        if x_name == pname {
-            r.inputs[primary].1.as_f64()
-        } else {
-            r.contact_fraction
-        }
-    };
     let mut written = 0;
-    for (x_name, stem, y_label, f) in figures {
+    for Figure {
+        x_name,
+        x,
+        stem,
+        y_label,
+        y: f,
+    } in figures
+    {
+        let x_of = |r: &PointResult| match x {
+            Some(x) => x(r),
+            None => r.inputs[primary].1.as_f64(),
+        };
         let series: Vec<(String, Vec<(f64, f64)>)> = groups
             .iter()
             .map(|(l, g)| {
                 let mut pts: Vec<(f64, f64)> = g
                     .iter()
-                    .filter_map(|r| Some((x_of(&x_name, r)?, f(r)?)))
+                    .filter_map(|r| Some((x_of(r)?, f(r)?)))
                     .filter(|(x, y)| x.is_finite() && y.is_finite())
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -16,46 +16,14 @@ use steady_common::*;
 use usm::model::Model;
 use usm::scenario::Scenario;
 use usm::sim::RunOptions;
-use usm::steady::continuation::{BranchPoint, ContinuationOptions, Parameter};
+use usm::steady::continuation::BranchPoint;
 use usm::steady::stability::{analyze as stability, StabilityOptions};
 use usm::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadySolver, SteadyState};
 
 /// The loaded (0.1 N m) state `above_hz` above the fold a sweep down from
 /// 43.5 kHz jumps from, and that fold.
 fn above_the_loaded_resonance(model: &Model, above_hz: f64) -> (SteadyState, BranchPoint) {
-    let mut solver = SteadySolver::new(model, SteadyOptions::default()).unwrap();
-    let mut op = OperatingPoint::from_scenario(&model.scenario);
-    op.load = SteadyLoad::Torque { torque_nm: 0.1 };
-    op.frequency_hz = 43_500.0;
-    let start = solver.solve(&op, None).unwrap();
-    let sweep = ContinuationOptions {
-        parameter: Parameter::FrequencyHz,
-        start: 43_500.0,
-        end: 38_000.0,
-        points: 45,
-        max_steps: 4000,
-        corrector_iterations: 15,
-        max_turning_points: 1,
-    };
-    let branch = solver
-        .continuation(&op, &sweep, Some(&start.unknowns))
-        .unwrap();
-    let fold = &branch.points[branch.turning_points[0]];
-    let target = fold.parameter + above_hz;
-    // The upper branch's point nearest the target, corrected onto it.
-    let guess = branch.points[..branch.turning_points[0]]
-        .iter()
-        .min_by(|a, b| {
-            (a.parameter - target)
-                .abs()
-                .total_cmp(&(b.parameter - target).abs())
-        })
-        .unwrap();
-    op.frequency_hz = target;
-    (
-        solver.solve(&op, Some(&guess.unknowns)).unwrap(),
-        fold.clone(),
-    )
+    above_the_fold(model, 0.1, 43_500.0, above_hz)
 }
 
 #[test]
@@ -69,17 +37,12 @@ fn a_drive_within_100_hz_of_the_loaded_resonance_squeals() {
     let floquet = stability(&model, &st, &StabilityOptions::default()).unwrap();
     let mode = &floquet.modes[0];
     println!(
-        "loaded resonance (sweep-down fold) {:.1} Hz at {:.3} um; drive {target:.1} Hz: {:.3} um, {:.1} rpm; \
-         Floquet {:.1} 1/s (stator {} at {:.1} Hz, rotor {} at {:.1} Hz)",
+        "loaded resonance (sweep-down fold) {:.1} Hz at {:.3} um; drive {target:.1} Hz: {:.3} um, {:.1} rpm; Floquet {}",
         fold.parameter,
         fold.report.operating_amplitude_m * 1e6,
         st.report.operating_amplitude_m * 1e6,
         st.report.speed_rpm,
-        mode.growth_rate_per_s,
-        mode.stator_part.harmonic,
-        mode.stator_part.lab_frequency_hz,
-        mode.rotor_part.harmonic,
-        mode.rotor_part.lab_frequency_hz
+        mode_summary(mode)
     );
     assert!(floquet.reliable && !floquet.stable);
     assert!(mode.growth_rate_per_s > 0.0);

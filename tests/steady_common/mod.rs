@@ -3,7 +3,8 @@
 
 use usm::model::Model;
 use usm::scenario::Scenario;
-use usm::steady::{OperatingPoint, SteadyLoad};
+use usm::steady::continuation::{Branch, BranchPoint, ContinuationOptions, Parameter};
+use usm::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadySolver, SteadyState};
 
 pub fn operation_model() -> Model {
     let sc = Scenario::from_toml_str(
@@ -63,4 +64,84 @@ pub fn run_and_analyze(
     let report = usm::analysis::analyze(&out, &window).unwrap();
     let _ = std::fs::remove_file(&out);
     report
+}
+
+/// The state `above_hz` above the fold that a sweep down from `start_hz`
+/// under `torque_nm` jumps from, and that fold (the loaded resonance).
+pub fn above_the_fold(
+    model: &Model,
+    torque_nm: f64,
+    start_hz: f64,
+    above_hz: f64,
+) -> (SteadyState, BranchPoint) {
+    let (solver, op, branch) = sweep_down(model, torque_nm, start_hz);
+    let mut solver = solver;
+    let fold = &branch.points[branch.turning_points[0]];
+    let target = fold.parameter + above_hz;
+    let mut op = op;
+    op.frequency_hz = target;
+    (
+        state_on_upper_branch(&mut solver, &op, &branch),
+        fold.clone(),
+    )
+}
+
+/// A sweep down in frequency from `start_hz` to 38 kHz under `torque_nm`,
+/// to its first turning point: the solver, the operating point and the branch.
+pub fn sweep_down(
+    model: &Model,
+    torque_nm: f64,
+    start_hz: f64,
+) -> (SteadySolver<'_>, OperatingPoint, Branch) {
+    let mut solver = SteadySolver::new(model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    op.load = SteadyLoad::Torque { torque_nm };
+    op.frequency_hz = start_hz;
+    let start = solver.solve(&op, None).unwrap();
+    let sweep = ContinuationOptions {
+        parameter: Parameter::FrequencyHz,
+        start: start_hz,
+        end: 38_000.0,
+        points: 45,
+        max_steps: 4000,
+        corrector_iterations: 15,
+        max_turning_points: 1,
+    };
+    let branch = solver
+        .continuation(&op, &sweep, Some(&start.unknowns))
+        .unwrap();
+    assert!(!branch.turning_points.is_empty(), "the sweep down folds");
+    (solver, op, branch)
+}
+
+/// The state at `op` on the branch's upper part (before its first turning
+/// point), corrected from the nearest point there.
+pub fn state_on_upper_branch(
+    solver: &mut SteadySolver,
+    op: &OperatingPoint,
+    branch: &Branch,
+) -> SteadyState {
+    let target = op.frequency_hz;
+    let guess = branch.points[..branch.turning_points[0]]
+        .iter()
+        .min_by(|a, b| {
+            (a.parameter - target)
+                .abs()
+                .total_cmp(&(b.parameter - target).abs())
+        })
+        .unwrap();
+    solver.solve(op, Some(&guess.unknowns)).unwrap()
+}
+
+/// A Floquet mode in one line: its rate and the harmonics and lab
+/// frequencies of its stator and rotor parts.
+pub fn mode_summary(m: &usm::steady::stability::FloquetMode) -> String {
+    format!(
+        "{:.1} 1/s (stator {} at {:.1} Hz, rotor {} at {:.1} Hz)",
+        m.growth_rate_per_s,
+        m.stator_part.harmonic,
+        m.stator_part.lab_frequency_hz,
+        m.rotor_part.harmonic,
+        m.rotor_part.lab_frequency_hz
+    )
 }

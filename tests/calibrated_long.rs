@@ -1,0 +1,239 @@
+//! The recalibrated rig (issue #13, item 3): `usr60-rig-calibrated`, the
+//! seed's rig (120 V rms, 150 N) with the contact stiffness of the rough
+//! interface (1/30 of the layer's bulk value; docs/squeal.md, "The contact
+//! stiffness of a rough interface"). Against the measured motor (seed
+//! Section 4.4): steady operation 400 Hz above the loaded resonance, every
+//! non-operating harmonic decaying from a seeded 1 nm; the no-load speed
+//! against frequency with its maximum at resonance and nearly zero 3 kHz
+//! above it; squeal within about 100 Hz of resonance. All on the third of
+//! the ring the scenario models; on the whole ring a pair of ring orders 7
+//! and 2, which the third cannot hold, still grows at the operating point
+//! (docs/squeal.md). About 9 min: ignored by default, run in CI's long
+//! step.
+
+mod steady_common;
+
+use steady_common::*;
+use usm::analysis::{analyze, AnalysisOptions, Report};
+use usm::model::Model;
+use usm::scenario::Scenario;
+use usm::sim::RunOptions;
+use usm::steady::stability::{analyze as stability, StabilityOptions};
+use usm::steady::SteadyState;
+
+fn calibrated() -> Model {
+    let text = include_str!("../scenarios/usr60-rig-calibrated.toml");
+    Model::build(&Scenario::from_toml_str(text, "usr60-rig-calibrated").unwrap()).unwrap()
+}
+
+/// Runs the transient started on `state` (every non-operating harmonic of
+/// both bodies at `perturbation_m`, random phases) for `duration_s`; keeps
+/// the file for windowed analyses.
+fn run_from(
+    model: &Model,
+    state: &SteadyState,
+    perturbation_m: f64,
+    duration_s: f64,
+    tag: &str,
+) -> std::path::PathBuf {
+    let mut sc = state.scenario(&model.scenario);
+    sc.initial.seed = Some(1);
+    sc.initial.perturbation_m = perturbation_m;
+    sc.simulation.duration_s = duration_s;
+    let started = Model::build(&sc).unwrap();
+    let mut options = RunOptions::from_model(&started);
+    options.show_progress = false;
+    let out = std::env::temp_dir().join(format!("usm-{tag}-{}.mcap", std::process::id()));
+    let summary = usm::sim::run(&started, &options, &out).unwrap();
+    assert_eq!(summary.status, "completed");
+    out
+}
+
+fn window(path: &std::path::Path, from_s: f64, to_s: f64) -> Report {
+    let options = AnalysisOptions {
+        from_s: Some(from_s),
+        to_s: Some(to_s),
+        ..AnalysisOptions::default()
+    };
+    analyze(path, &options).unwrap()
+}
+
+/// Item 3's first requirement: 400 Hz above the loaded resonance under
+/// 0.1 N m the motor holds its state for 20 ms. The Floquet analysis finds
+/// every mode decaying; in time, the speed over the last 5 ms varies by
+/// less than 1 % (the five 1 ms means and the spread of the samples), and
+/// every harmonic outside the operating wave's family decays from 1 nm.
+#[test]
+#[ignore]
+fn operation_400_hz_above_the_loaded_resonance_holds_for_20_ms() {
+    let model = calibrated();
+    let (state, fold) = above_the_fold(&model, 0.1, 44_000.0, 400.0);
+    let floquet = stability(&model, &state, &StabilityOptions::default()).unwrap();
+    println!(
+        "loaded resonance {:.1} Hz ({:.3} um, {:.1} rpm); drive {:.1} Hz: {:.3} um, {:.2} rpm, contact {:.3}; Floquet largest {:.1} 1/s",
+        fold.parameter,
+        fold.report.operating_amplitude_m * 1e6,
+        fold.report.speed_rpm,
+        state.point.frequency_hz,
+        state.report.operating_amplitude_m * 1e6,
+        state.report.speed_rpm,
+        state.report.contact_fraction,
+        floquet.largest_growth_rate_per_s
+    );
+    assert!(floquet.reliable && floquet.stable);
+    assert!(floquet.largest_growth_rate_per_s < 0.0);
+
+    let path = run_from(&model, &state, 1e-9, 20e-3, "calibrated-20ms");
+    let last = window(&path, 15e-3, 20e-3);
+    let means: Vec<f64> = (0..5)
+        .map(|i| window(&path, 15e-3 + i as f64 * 1e-3, 16e-3 + i as f64 * 1e-3).mean_speed_rpm)
+        .collect();
+    let (lo, hi) = means
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    println!(
+        "last 5 ms: {:.3} rpm (std {:.4}), 1 ms means {means:.3?}; steady {:.3} rpm",
+        last.mean_speed_rpm, last.speed_std_rpm, state.report.speed_rpm
+    );
+    assert!((hi - lo) / last.mean_speed_rpm < 0.01);
+    assert!(last.speed_std_rpm / last.mean_speed_rpm < 0.01);
+
+    // Fitted while the seeded harmonics are well above round-off (1 nm
+    // decaying at about 1000 1/s is 7e-12 m at 5 ms), then their size at
+    // the end: every one decays.
+    let early = window(&path, 0.0, 5e-3);
+    let whole = window(&path, 0.0, 20e-3);
+    let _ = std::fs::remove_file(&path);
+    let mut checked = 0;
+    for (h, end) in early.harmonics.iter().zip(&whole.harmonics) {
+        if h.driven || h.harmonic == early.operating_harmonic {
+            continue;
+        }
+        println!(
+            "{} {:2}: {:+.1} 1/s over 0-5 ms, {:.3e} m at 20 ms",
+            h.body, h.harmonic, h.rate_1_s, end.last_m
+        );
+        assert!(h.rate_1_s < 0.0, "{} {} grows", h.body, h.harmonic);
+        assert!(
+            end.last_m < 1e-12,
+            "{} {} at 20 ms: {}",
+            h.body,
+            h.harmonic,
+            end.last_m
+        );
+        checked += 1;
+    }
+    // Every stator and rotor harmonic not a multiple of the operating one.
+    let n = model.scenario.model.harmonics as usize;
+    let op = early.operating_harmonic;
+    assert_eq!(checked, 2 * (n - n / op));
+}
+
+/// Item 3's second requirement and the issue's no-load test: the steady
+/// no-load speed against frequency has its maximum within 500 Hz of the
+/// loaded resonance (the fold of the sweep down) and falls below 10 % of it
+/// within 4 kHz above (the seed, Fig. 4.27: about 140 rpm down to nearly
+/// zero over 3 kHz). Checked at three points against the transient started
+/// on the steady state: the layer points' first-order error is removed by
+/// the Richardson extrapolate of 64 and 128 points per wavelength, as in
+/// `steady_transient` (0.25 %, a quarter of the 1 % the first-order error
+/// at 128 points reaches there).
+#[test]
+#[ignore]
+fn the_no_load_speed_peaks_at_resonance_and_falls_to_nearly_zero() {
+    let model = calibrated();
+    let (mut solver, op, branch) = sweep_down(&model, 0.0, 44_000.0);
+    let top = branch.turning_points[0];
+    let fold = &branch.points[top];
+    let peak = branch.points[..=top]
+        .iter()
+        .max_by(|a, b| a.report.speed_rpm.total_cmp(&b.report.speed_rpm))
+        .unwrap();
+    let mut far = op;
+    far.frequency_hz = fold.parameter + 4000.0;
+    let far = state_on_upper_branch(&mut solver, &far, &branch);
+    println!(
+        "no-load resonance (fold) {:.1} Hz; peak {:.2} rpm at {:.1} Hz ({:.3} um); 4 kHz above: {:.2} rpm ({:.1} %)",
+        fold.parameter,
+        peak.report.speed_rpm,
+        peak.parameter,
+        peak.report.operating_amplitude_m * 1e6,
+        far.report.speed_rpm,
+        100.0 * far.report.speed_rpm / peak.report.speed_rpm
+    );
+    assert!((peak.parameter - fold.parameter).abs() < 500.0);
+    assert!(far.report.speed_rpm < 0.1 * peak.report.speed_rpm);
+
+    for above_hz in [400.0, 1500.0, 3000.0] {
+        let mut at = op;
+        at.frequency_hz = fold.parameter + above_hz;
+        let state = state_on_upper_branch(&mut solver, &at, &branch);
+        let speed = |points_per_wave: usize| {
+            let mut sc = state.scenario(&model.scenario);
+            sc.simulation.duration_s = 3e-3;
+            let started = Model::build(&sc).unwrap();
+            let mut options = RunOptions::from_model(&started);
+            options.layer_points = points_per_wave * started.scenario.model.n_waves as usize;
+            let tag = format!("calibrated-no-load-{above_hz}-{points_per_wave}");
+            run_and_analyze(&started, options, &tag, 2.5e-3, 3e-3).mean_speed_rpm
+        };
+        let (coarse, fine) = (speed(64), speed(128));
+        let extrapolated = 2.0 * fine - coarse;
+        let d = (extrapolated - state.report.speed_rpm) / state.report.speed_rpm;
+        println!(
+            "{above_hz} Hz above: steady {:.3} rpm; transient 64 {coarse:.3}, 128 {fine:.3}, extrapolated {extrapolated:.3} ({:+.3} %)",
+            state.report.speed_rpm,
+            100.0 * d
+        );
+        assert!(d.abs() < 0.0025, "{above_hz} Hz above: {:.3} %", 100.0 * d);
+    }
+}
+
+/// Item 3's last requirement: squeal within about 100 Hz of resonance. At
+/// no load, 100 Hz above the fold, a harmonic outside the operating family
+/// grows, in the Floquet analysis and in the transient started there (every
+/// non-operating harmonic at 1 pm), at the Floquet rate to the 2 % of
+/// `squeal_long`: the parametric pair (stator 2 + rotor 1 of the third of
+/// the ring, their frequencies adding up to the drive).
+#[test]
+#[ignore]
+fn a_drive_100_hz_above_the_no_load_resonance_squeals() {
+    let model = calibrated();
+    let (state, fold) = above_the_fold(&model, 0.0, 44_000.0, 100.0);
+    let floquet = stability(&model, &state, &StabilityOptions::default()).unwrap();
+    let mode = &floquet.modes[0];
+    println!(
+        "no-load resonance {:.1} Hz; drive {:.1} Hz: {:.3} um, {:.2} rpm, contact {:.3}; Floquet {}",
+        fold.parameter,
+        state.point.frequency_hz,
+        state.report.operating_amplitude_m * 1e6,
+        state.report.speed_rpm,
+        state.report.contact_fraction,
+        mode_summary(mode)
+    );
+    assert!(floquet.reliable && !floquet.stable);
+    assert!(mode.growth_rate_per_s > 0.0);
+
+    // At 1000 1/s the pair needs more than 2.3 ms to grow a decade: 5 ms,
+    // fitted once the seeded decaying modes (about -1000 1/s and faster)
+    // have fallen e^3 below it, from 1.5 ms.
+    let path = run_from(&model, &state, 1e-12, 5e-3, "calibrated-squeal");
+    let tr = window(&path, 1.5e-3, 5e-3);
+    let _ = std::fs::remove_file(&path);
+    let h = tr
+        .harmonics
+        .iter()
+        .find(|h| h.body == "stator" && h.harmonic == mode.stator_part.harmonic)
+        .unwrap();
+    println!(
+        "transient: stator {} grows: {} at {:?} 1/s",
+        h.harmonic, h.grows, h.growth_rate_1_s
+    );
+    assert!(h.grows && !h.driven);
+    let rate = h.growth_rate_1_s.unwrap();
+    assert!(
+        rel(rate, mode.growth_rate_per_s) < 0.02,
+        "{rate} vs {}",
+        mode.growth_rate_per_s
+    );
+}

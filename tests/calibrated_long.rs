@@ -8,8 +8,8 @@
 //! above it; squeal within about 100 Hz of resonance. All on the third of
 //! the ring the scenario models; on the whole ring a pair of ring orders 7
 //! and 2, which the third cannot hold, still grows at the operating point
-//! (docs/squeal.md). About 9 min: ignored by default, run in CI's long
-//! step.
+//! (docs/squeal.md; the last test). About 12 min: ignored by default, run
+//! in CI's long step.
 
 mod steady_common;
 
@@ -236,4 +236,45 @@ fn a_drive_100_hz_above_the_no_load_resonance_squeals() {
         "{rate} vs {}",
         mode.growth_rate_per_s
     );
+}
+
+/// What the calibration leaves (docs/squeal.md): the same interface on the
+/// whole ring (`usr60-rig-full-ring`, nine waves) has the same travelling
+/// state at the operating point (it repeats on every wavelength), but the
+/// ring orders the third cannot hold carry a pair that grows there: orders
+/// 7 and 2, adding up to the operating order 9 (measured 1274 1/s, 25.75
+/// kHz + 15.05 kHz = the drive). Asserted so that a change to it is seen.
+#[test]
+#[ignore]
+fn on_the_whole_ring_the_pair_of_orders_7_and_2_still_grows() {
+    let third = calibrated();
+    let text = include_str!("../scenarios/usr60-rig-full-ring.toml");
+    let mut sc = Scenario::from_toml_str(text, "usr60-rig-full-ring").unwrap();
+    sc.overrides.layer_normal_stiffness_n_m3 = third.scenario.overrides.layer_normal_stiffness_n_m3;
+    let full = Model::build(&sc).unwrap();
+    assert_eq!(full.geometry.n_waves, 9);
+    let (st3, _) = above_the_fold(&third, 0.1, 44_000.0, 400.0);
+    let (st9, fold9) = above_the_fold(&full, 0.1, 44_000.0, 400.0);
+    assert!(rel(st9.point.frequency_hz, st3.point.frequency_hz) < 1e-6);
+    assert!(rel(st9.report.speed_rpm, st3.report.speed_rpm) < 1e-6);
+    assert!(
+        rel(
+            st9.report.operating_amplitude_m,
+            st3.report.operating_amplitude_m
+        ) < 1e-6
+    );
+    let floquet = stability(&full, &st9, &StabilityOptions::default()).unwrap();
+    let mode = &floquet.modes[0];
+    println!(
+        "whole ring: fold {:.1} Hz, drive {:.1} Hz, {:.3} rpm, contact {:.3}; Floquet {}",
+        fold9.parameter,
+        st9.point.frequency_hz,
+        st9.report.speed_rpm,
+        st9.report.contact_fraction,
+        mode_summary(mode)
+    );
+    assert!(floquet.reliable && !floquet.stable);
+    assert!(mode.growth_rate_per_s > 0.0);
+    // On the whole ring a harmonic is a ring order.
+    assert!([2, 7].contains(&mode.stator_part.harmonic));
 }

@@ -19,7 +19,7 @@ use usm::model::Model;
 use usm::scenario::Scenario;
 use usm::sim::RunOptions;
 use usm::steady::stability::{analyze as stability, StabilityOptions};
-use usm::steady::SteadyState;
+use usm::steady::{SteadyOptions, SteadySolver, SteadyState};
 
 fn calibrated() -> Model {
     let text = include_str!("../scenarios/usr60-rig-calibrated.toml");
@@ -277,4 +277,26 @@ fn on_the_whole_ring_the_pair_of_orders_7_and_2_still_grows() {
     assert!(mode.growth_rate_per_s > 0.0);
     // On the whole ring a harmonic is a ring order.
     assert!([2, 7].contains(&mode.stator_part.harmonic));
+
+    // The pair's energy sits in the stator: modal damping of the stator's
+    // non-operating harmonics holds it between Q = 100 (still growing,
+    // measured 60.6 1/s) and Q = 90 (every mode decaying, the pair at
+    // -71.8 1/s); the state barely moves (1.3e-4 in speed: of the damped
+    // harmonics only the operating wave's overtones are in it).
+    for (quality_factor, grows) in [(100.0, true), (90.0, false)] {
+        let mut damped = sc.clone();
+        damped.damping.stator_quality_factor = Some(quality_factor);
+        let damped = Model::build(&damped).unwrap();
+        let mut solver = SteadySolver::new(&damped, SteadyOptions::default()).unwrap();
+        let st = solver.solve(&st9.point, Some(&st9.unknowns)).unwrap();
+        assert!(rel(st.report.speed_rpm, st9.report.speed_rpm) < 1e-3);
+        let f = stability(&damped, &st, &StabilityOptions::default()).unwrap();
+        println!(
+            "stator Q {quality_factor} on the non-operating harmonics: largest {:.1} 1/s, {}",
+            f.largest_growth_rate_per_s,
+            mode_summary(&f.modes[0])
+        );
+        assert!(f.reliable);
+        assert_eq!(!f.stable, grows);
+    }
 }

@@ -14,7 +14,6 @@
 mod steady_common;
 
 use steady_common::*;
-use usm::analysis::{analyze, AnalysisOptions, Report};
 use usm::model::Model;
 use usm::scenario::Scenario;
 use usm::sim::RunOptions;
@@ -26,9 +25,9 @@ fn calibrated() -> Model {
     Model::build(&Scenario::from_toml_str(text, "usr60-rig-calibrated").unwrap()).unwrap()
 }
 
-/// Runs the transient started on `state` (every non-operating harmonic of
-/// both bodies at `perturbation_m`, random phases) for `duration_s`; keeps
-/// the file for windowed analyses.
+/// The transient started on `state` (every non-operating harmonic of both
+/// bodies at `perturbation_m`, random phases) for `duration_s`, run into a
+/// file kept for windowed analyses.
 fn run_from(
     model: &Model,
     state: &SteadyState,
@@ -41,21 +40,7 @@ fn run_from(
     sc.initial.perturbation_m = perturbation_m;
     sc.simulation.duration_s = duration_s;
     let started = Model::build(&sc).unwrap();
-    let mut options = RunOptions::from_model(&started);
-    options.show_progress = false;
-    let out = std::env::temp_dir().join(format!("usm-{tag}-{}.mcap", std::process::id()));
-    let summary = usm::sim::run(&started, &options, &out).unwrap();
-    assert_eq!(summary.status, "completed");
-    out
-}
-
-fn window(path: &std::path::Path, from_s: f64, to_s: f64) -> Report {
-    let options = AnalysisOptions {
-        from_s: Some(from_s),
-        to_s: Some(to_s),
-        ..AnalysisOptions::default()
-    };
-    analyze(path, &options).unwrap()
+    run_to_file(&started, RunOptions::from_model(&started), tag)
 }
 
 /// Item 3's first requirement: 400 Hz above the loaded resonance under

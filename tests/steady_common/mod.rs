@@ -43,25 +43,40 @@ pub fn one_wave_model() -> Model {
 }
 
 /// Runs `model` with `options` (progress off) into a temporary file named
-/// after `tag`, requires it to complete, and analyses the window `[from_s,
-/// to_s]` of it.
-pub fn run_and_analyze(
+/// after `tag`, requires it to complete, and returns the file.
+pub fn run_to_file(
     model: &Model,
     mut options: usm::sim::RunOptions,
     tag: &str,
-    from_s: f64,
-    to_s: f64,
-) -> usm::analysis::Report {
+) -> std::path::PathBuf {
     options.show_progress = false;
     let out = std::env::temp_dir().join(format!("usm-{tag}-{}.mcap", std::process::id()));
     let summary = usm::sim::run(model, &options, &out).unwrap();
     assert_eq!(summary.status, "completed");
-    let window = usm::analysis::AnalysisOptions {
+    out
+}
+
+/// `usm analyze` on the window `[from_s, to_s]` of a recorded run.
+pub fn window(path: &std::path::Path, from_s: f64, to_s: f64) -> usm::analysis::Report {
+    let options = usm::analysis::AnalysisOptions {
         from_s: Some(from_s),
         to_s: Some(to_s),
         ..usm::analysis::AnalysisOptions::default()
     };
-    let report = usm::analysis::analyze(&out, &window).unwrap();
+    usm::analysis::analyze(path, &options).unwrap()
+}
+
+/// [`run_to_file`], then the window `[from_s, to_s]` of it analysed; the
+/// file is removed.
+pub fn run_and_analyze(
+    model: &Model,
+    options: usm::sim::RunOptions,
+    tag: &str,
+    from_s: f64,
+    to_s: f64,
+) -> usm::analysis::Report {
+    let out = run_to_file(model, options, tag);
+    let report = window(&out, from_s, to_s);
     let _ = std::fs::remove_file(&out);
     report
 }
@@ -74,12 +89,9 @@ pub fn above_the_fold(
     start_hz: f64,
     above_hz: f64,
 ) -> (SteadyState, BranchPoint) {
-    let (solver, op, branch) = sweep_down(model, torque_nm, start_hz);
-    let mut solver = solver;
+    let (mut solver, mut op, branch) = sweep_down(model, torque_nm, start_hz);
     let fold = &branch.points[branch.turning_points[0]];
-    let target = fold.parameter + above_hz;
-    let mut op = op;
-    op.frequency_hz = target;
+    op.frequency_hz = fold.parameter + above_hz;
     (
         state_on_upper_branch(&mut solver, &op, &branch),
         fold.clone(),

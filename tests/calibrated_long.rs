@@ -15,7 +15,7 @@ mod steady_common;
 
 use steady_common::*;
 use usm::model::Model;
-use usm::scenario::Scenario;
+use usm::scenario::{MotorParameters, Scenario};
 use usm::sim::RunOptions;
 use usm::steady::stability::{analyze as stability, StabilityOptions};
 use usm::steady::{SteadyOptions, SteadySolver, SteadyState};
@@ -235,8 +235,13 @@ fn on_the_whole_ring_the_pair_of_orders_7_and_2_still_grows() {
     let third = calibrated();
     let text = include_str!("../scenarios/usr60-rig-full-ring.toml");
     let mut sc = Scenario::from_toml_str(text, "usr60-rig-full-ring").unwrap();
-    sc.overrides.layer_normal_stiffness_n_m3 = third.scenario.overrides.layer_normal_stiffness_n_m3;
+    // The same rough interface (the preset's) as the third, at the same 150 N.
+    sc.motor.interface_roughness_m = Some(MotorParameters::usr60().interface_roughness_m);
     let full = Model::build(&sc).unwrap();
+    assert_eq!(
+        full.layer.normal_stiffness_n_m3,
+        third.layer.normal_stiffness_n_m3
+    );
     assert_eq!(full.geometry.n_waves, 9);
     let (st3, _) = above_the_fold(&third, 0.1, 44_000.0, 400.0);
     let (st9, fold9) = above_the_fold(&full, 0.1, 44_000.0, 400.0);

@@ -2,6 +2,11 @@
 
 use std::process::Command;
 
+const SMOOTH: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/scenarios/usr60-smooth-interface.toml"
+);
+
 fn contact_json(args: &[&str]) -> serde_json::Value {
     let out = Command::new(env!("CARGO_BIN_EXE_usm"))
         .arg("contact")
@@ -20,7 +25,9 @@ fn contact_json(args: &[&str]) -> serde_json::Value {
 #[test]
 fn speed_torque_table_at_one_and_two_micrometres() {
     for amp in ["1", "2"] {
-        let v = contact_json(&["--amplitude-um", amp, "--sweep-speed"]);
+        // The smooth interface keeps the zones within the crests' forward-moving
+        // quarters at 1-2 um, the premise of the stall check below.
+        let v = contact_json(&[SMOOTH, "--amplitude-um", amp, "--sweep-speed"]);
         let rows = v["points"].as_array().unwrap();
         assert_eq!(rows.len(), 21);
         let limit = v["rigid_rotor_speed_limit_rpm"].as_f64().unwrap();

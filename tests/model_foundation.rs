@@ -70,9 +70,14 @@ fn sections(model: &Model) -> Sections {
         ir,
         dr: p.rotor_youngs_modulus_pa * hr.powi(3) / 12.0,
         kr: p.rotor_foundation_stiffness_n_m3,
-        kn: p.layer_youngs_modulus_pa * (1.0 - nu)
-            / ((1.0 + nu) * (1.0 - 2.0 * nu))
-            / p.layer_height_m,
+        // Bulk layer in series with the rough interface, p / sigma* at the
+        // nominal full-contact pressure.
+        kn: 1.0
+            / (p.layer_height_m * (1.0 + nu) * (1.0 - 2.0 * nu)
+                / (p.layer_youngs_modulus_pa * (1.0 - nu))
+                + p.interface_roughness_m
+                    / (model.scenario.preload.force_n
+                        / (2.0 * PI * p.contact_radius_m * p.strip_width_m))),
         length: model.geometry.model_length_m,
         s: p.strip_width_m,
     }
@@ -194,14 +199,7 @@ fn coupled_frequencies_match_two_by_two_closed_form() {
             hi.frequency_hz
         );
     }
-    // Reference behaviour: pressing the rotor on stiffens the operating mode
-    // from 38.7 kHz to "about 43 kHz" (seed Fig. 4.11; Section 3.3: "approximately 10%").
-    let op = &tables.coupled_lower[3];
-    assert!(
-        op.frequency_hz > 42.0e3 && op.frequency_hz < 44.0e3,
-        "{}",
-        op.frequency_hz
-    );
+    // The reference resonance against the preload: tests/model_interface.rs.
 }
 
 #[test]

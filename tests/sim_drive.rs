@@ -258,6 +258,11 @@ fn scheduled_preload_equilibrium_is_the_static_solve() {
     let mut sc = Scenario::preset("usr60").unwrap();
     sc.excitation.voltage_a_v = 0.0;
     sc.excitation.voltage_b_v = 0.0;
+    // A scheduled preload keeps the layer stiffness set at the initial one;
+    // the smooth interface's does not depend on the preload, so the static
+    // solve at 300 N is this model's, and the layer is stiff enough for the
+    // rigid-layer stack below.
+    sc.motor.interface_roughness_m = Some(0.0);
     sc.schedule.push(preload_step(1e-3, 300.0, 2e-3));
     let model = Model::build(&sc).unwrap();
     let (excitation, load) = drive_from_scenario(&sc);
@@ -516,6 +521,11 @@ fn at_rest_scenario(t0: f64, ramp: f64) -> Scenario {
     let mut sc = Scenario::preset("usr60").unwrap();
     sc.excitation.voltage_a_v = 0.0;
     sc.excitation.voltage_b_v = 0.0;
+    // A scheduled preload keeps the layer stiffness set at the initial one;
+    // the smooth interface's does not depend on the preload, so the static
+    // solve at 300 N is this model's, and the layer is stiff enough for the
+    // rigid-layer stack below.
+    sc.motor.interface_roughness_m = Some(0.0);
     sc.schedule.push(preload_step(t0, 300.0, ramp));
     sc
 }

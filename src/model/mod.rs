@@ -258,10 +258,16 @@ impl Model {
         let nu = p.layer_poisson_ratio;
         let constrained = p.layer_youngs_modulus_pa * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu));
         let shear = p.layer_youngs_modulus_pa / (2.0 * (1.0 + nu));
+        // A rough interface in series with the bulk layer: an exponential
+        // asperity law's stiffness p / sigma*, taken at the nominal pressure.
+        let bulk_normal_stiffness = constrained / p.layer_height_m;
+        let nominal_pressure_pa =
+            scenario.preload.force_n / (2.0 * PI * p.contact_radius_m * p.strip_width_m);
+        let interface_compliance = p.interface_roughness_m / nominal_pressure_pa;
         let layer = LayerProperties {
             normal_stiffness_n_m3: o
                 .layer_normal_stiffness_n_m3
-                .unwrap_or(constrained / p.layer_height_m),
+                .unwrap_or(1.0 / (1.0 / bulk_normal_stiffness + interface_compliance)),
             shear_stiffness_n_m3: o
                 .layer_shear_stiffness_n_m3
                 .unwrap_or(shear / p.layer_height_m),
@@ -546,9 +552,23 @@ impl Model {
                 "N/m^3",
                 if o.layer_normal_stiffness_n_m3.is_some() {
                     "override"
+                } else if p.interface_roughness_m > 0.0 {
+                    "1 / (1/k_bulk + sigma*/p0): bulk layer in series with the rough interface"
                 } else {
                     "E (1-nu)/((1+nu)(1-2nu)) / h_c"
                 },
+            ),
+            (
+                "layer.bulk_normal_stiffness_n_m3",
+                bulk_normal_stiffness,
+                "N/m^3",
+                "k_bulk = E (1-nu)/((1+nu)(1-2nu)) / h_c",
+            ),
+            (
+                "layer.nominal_pressure_pa",
+                nominal_pressure_pa,
+                "Pa",
+                "p0 = preload / (2 pi r s), full contact",
             ),
             (
                 "layer.shear_stiffness_n_m3",

@@ -159,6 +159,8 @@ motor_parameters! {
         "seed Table 2.2, E_rc";
     layer_poisson_ratio: "1" = 0.3, PoissonRatio,
         "not in the seed: 0.3, a common value for filled polymer friction layers; enters the constrained modulus (normal) and the shear modulus";
+    interface_roughness_m: "m" = 3.016e-7, NonNegative,
+        "not in the seed: the rough interface in series with the layer (seed Section 4.2.2: the contact stiffness 'increases with increasing preloads until the bulk stiffness of the system is reached'). An exponential asperity law has a normal stiffness p / sigma*; at the nominal pressure p0 = preload / (2 pi r s) it adds sigma* / p0 to the layer's compliance h_c (1+nu)(1-2nu) / (E_c (1-nu)). sigma* = 0.3016 um puts the stuck full-contact resonance at 150 N at 43.1 kHz (measured 43 kHz at low voltage, Fig. 4.13) and gives 1/30 of the bulk value there, the rig calibration of docs/squeal.md; 0 is a smooth interface (the bulk value). Set from [preload].force_n once: a scheduled preload keeps it";
     layer_relaxation_time_s: "s" = 4.0e-7, NonNegative,
         "seed Table 2.2, theta_rc (loss tangent theta*Omega = 0.1 at 40 kHz, eq. 2.76)";
     stator_foundation_stiffness_n_m3: "N/m^3" = 1.0e6, Positive,

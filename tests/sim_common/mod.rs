@@ -28,6 +28,12 @@ pub fn options(model: &Model, duration_s: f64) -> RunOptions {
 /// at the stuck motor's resonance.
 pub fn active_scenario(law: FrictionLawName) -> Scenario {
     let mut sc = Scenario::preset("usr60").unwrap();
+    // The smooth interface this fixture was designed on (zones open and slip
+    // within a few periods at 43.5 kHz). On the rough preset the `slip` law
+    // circulates about 30 times the electrical input between friction and the
+    // layer's shear viscosity (docs/squeal.md), which a balance normalised by
+    // the input does not measure well.
+    sc.motor.interface_roughness_m = Some(0.0);
     sc.overrides.layer_shear_stiffness_n_m3 = Some(2.5e11);
     sc.excitation.frequency_hz = 43_500.0;
     sc.excitation.voltage_a_v = 400.0;

@@ -1,4 +1,4 @@
-//! The recalibrated rig (issue #13, item 3): `usr60-rig-calibrated`, the
+//! The recalibrated rig (issue #13, item 3): `usr60-operation`, the
 //! seed's rig (120 V rms, 150 N) with the contact stiffness of the rough
 //! interface (1/30 of the layer's bulk value; docs/squeal.md, "The contact
 //! stiffness of a rough interface"). Against the measured motor (seed
@@ -21,8 +21,8 @@ use usm::steady::stability::{analyze as stability, StabilityOptions};
 use usm::steady::{SteadyOptions, SteadySolver, SteadyState};
 
 fn calibrated() -> Model {
-    let text = include_str!("../scenarios/usr60-rig-calibrated.toml");
-    Model::build(&Scenario::from_toml_str(text, "usr60-rig-calibrated").unwrap()).unwrap()
+    let text = include_str!("../scenarios/usr60-operation.toml");
+    Model::build(&Scenario::from_toml_str(text, "usr60-operation").unwrap()).unwrap()
 }
 
 /// The transient started on `state` (every non-operating harmonic of both

@@ -249,8 +249,8 @@ fn the_whole_ring_holds_the_third_rings_pair_and_pairs_of_every_order() {
 #[test]
 #[ignore]
 fn the_stable_window_holds_on_the_whole_ring() {
-    let text = include_str!("../scenarios/usr60-operation.toml");
-    let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
+    let text = include_str!("../scenarios/usr60-operation-400v.toml");
+    let mut sc = Scenario::from_toml_str(text, "usr60-operation-400v").unwrap();
     let third = Model::build(&sc).unwrap();
     sc.model.n_waves = 9;
     sc.model.harmonics = 45;

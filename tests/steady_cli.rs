@@ -3,6 +3,12 @@
 
 use std::process::Command;
 
+/// The 400 V operating point the sweeps below were written for.
+const OPERATION_400V: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/scenarios/usr60-operation-400v.toml"
+);
+
 fn usm(args: &[&str]) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_usm"))
         .arg("steady")
@@ -15,10 +21,11 @@ fn usm(args: &[&str]) -> (i32, String) {
     )
 }
 
-/// `usm steady ARGS`, which must succeed.
+/// `usm steady usr60-operation-400v ARGS`, which must succeed.
 fn steady_ok(args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_usm"))
         .arg("steady")
+        .arg(OPERATION_400V)
         .args(args)
         .output()
         .expect("usm runs");
@@ -85,6 +92,7 @@ fn reference_points_are_checked_and_drawn() {
     let plots = dir.join("plots");
     let (p, b) = (plots.to_str().unwrap(), bad.to_str().unwrap());
     let sweep = [
+        OPERATION_400V,
         "--torque-nm",
         "0.1",
         "--sweep-frequency",

@@ -10,7 +10,7 @@
 //!   frame turns harmonic `j` by `-+ j Omega T / n`: the multipliers are
 //!   `R(lambda h)^s e^{-+ i j Omega T / n}` to rounding (1e-9), and the
 //!   free layer points relax with `R(-h/theta)^s`.
-//! * The operating point of `usr60-operation` (41 kHz, 0.1 N m): the motion
+//! * The operating point of `usr60-operation-400v` (41 kHz, 0.1 N m): the motion
 //!   along the orbit has multiplier 1 to the integration error (which falls
 //!   with the steps), and the growing mode is the parametric pair of the
 //!   model notes (stator 2 with rotor 1 or stator 1: `j_a + j_b = n`,

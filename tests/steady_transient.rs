@@ -1,4 +1,4 @@
-//! Cross-check with the transient simulator: `usr60-operation` (start-up,
+//! Cross-check with the transient simulator: `usr60-operation-400v` (start-up,
 //! sweep down to 41 kHz by 1.8 ms, 0.1 N m load by 2.5 ms) on one
 //! wavelength (`n_waves = 1`, harmonics 1..5: the stationary harmonics of
 //! the three-wave model; `steady_contact` shows both give the same steady
@@ -98,7 +98,7 @@ fn settled_transient_matches_the_steady_state() {
     assert!(d.abs() < 0.0025, "extrapolated speed {:.3} %", 100.0 * d);
 }
 
-/// The Floquet prediction against the transient: `usr60-operation` at
+/// The Floquet prediction against the transient: `usr60-operation-400v` at
 /// 41 kHz, 0.1 N m on three wavelengths (192 points), started on its
 /// steady state (`SteadyState::scenario`) with every other harmonic seeded
 /// at 1 pm. The parametric pair then grows out of the seed, and the

@@ -34,23 +34,23 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A study file in `dir` on the shipped usr60-operation scenario.
+/// A study file in `dir` on the shipped usr60-operation-400v scenario.
 fn study(dir: &Path, name: &str, body: &str) -> String {
-    let base = format!("{ROOT}/scenarios/usr60-operation.toml");
+    let base = format!("{ROOT}/scenarios/usr60-operation-400v.toml");
     let text = format!("base = \"{base}\"\n{body}");
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
     path.display().to_string()
 }
 
-/// The speed `usm steady` gives on usr60-operation at 41 kHz and `torque_nm`.
+/// The speed `usm steady` gives on usr60-operation-400v at 41 kHz and `torque_nm`.
 fn steady_speed_rpm(torque_nm: f64) -> f64 {
     num(&steady_point(torque_nm), "speed_rpm")
 }
 
-/// `usm steady --json` on usr60-operation at 41 kHz and `torque_nm`.
+/// `usm steady --json` on usr60-operation-400v at 41 kHz and `torque_nm`.
 fn steady_point(torque_nm: f64) -> Value {
-    let base = format!("{ROOT}/scenarios/usr60-operation.toml");
+    let base = format!("{ROOT}/scenarios/usr60-operation-400v.toml");
     let t = torque_nm.to_string();
     let (code, o, e) = usm(&[
         "steady",
@@ -475,11 +475,11 @@ fn bad_study_inputs_name_the_field() {
         err.contains("base = \"nowhere.toml\": must be a scenario file"),
         "{err}"
     );
-    assert!(err.contains("usr60-operation"), "{err}");
+    assert!(err.contains("usr60-operation-400v"), "{err}");
     // A built-in base by name.
     std::fs::write(
         dir.join("builtin.toml"),
-        "base = \"usr60-operation\"\nengine = \"transient\"\n[set]\nduration_s = 1e-4\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n",
+        "base = \"usr60-operation-400v\"\nengine = \"transient\"\n[set]\nduration_s = 1e-4\n[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0]\n",
     )
     .unwrap();
     let (code, stdout, err) = usm(&[
@@ -545,7 +545,7 @@ fn steady_speed_point_matches_the_torque_point() {
 }
 
 /// A 2-speed cycle (300 rpm down, 100 rpm, 300 rpm up) of 0.2 ms settling
-/// and 0.1 ms averaging per point, from usr60-operation's start (still at
+/// and 0.1 ms averaging per point, from usr60-operation-400v's start (still at
 /// 43.5 kHz: its frequency sweep starts at 0.3 ms).
 fn cycle_body(s2: f64) -> String {
     format!(

@@ -181,8 +181,8 @@ USM=$(realpath "$TARGET/release/usm")
 STUDY=$WORK/slurm-ci.toml
 cat >"$STUDY" <<EOF
 name = "slurm-ci"
-description = "usr60-operation, 0.1 ms from rest at four voltages"
-base = "$ROOT/scenarios/usr60-operation.toml"
+description = "usr60-operation-400v, 0.1 ms from rest at four voltages"
+base = "$ROOT/scenarios/usr60-operation-400v.toml"
 engine = "transient"
 
 [set]

@@ -17,7 +17,7 @@ use crate::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadyReport, Ste
 #[derive(Args, Debug)]
 pub(super) struct SteadyArgs {
     /// Scenario file (default: the built-in usr60 operation scenario,
-    /// scenarios/usr60-operation.toml; its drive and load after the schedule).
+    /// scenarios/usr60-operation.toml, the seed's rig drive on the rough interface; its drive and load after the schedule).
     scenario: Option<PathBuf>,
     /// Prescribed rotor speed (rpm, positive in the forward wave's driving direction).
     #[arg(long, conflicts_with = "torque_nm")]

@@ -18,6 +18,10 @@ pub const BUILT_IN: &[(&str, &str)] = &[
         include_str!("../../scenarios/usr60-operation.toml"),
     ),
     (
+        "usr60-operation-400v",
+        include_str!("../../scenarios/usr60-operation-400v.toml"),
+    ),
+    (
         "usr60-startup",
         include_str!("../../scenarios/usr60-startup.toml"),
     ),
@@ -1489,7 +1493,7 @@ fn steady(
         (None, SteadyLoad::Torque { .. }) => solver.solve_swept_down(&op, 5e3),
         // A prescribed speed swept down in frequency can land on the rig-driven
         // low-amplitude branch (measured: -1.42 N m at 200 rpm on
-        // usr60-operation); as `usm steady --sweep-speed` does, start at no
+        // usr60-operation-400v); as `usm steady --sweep-speed` does, start at no
         // load and continue in speed to the target.
         (None, SteadyLoad::Speed { speed_rpm }) => speed_point(&mut solver, &op, speed_rpm),
     }

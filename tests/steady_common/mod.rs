@@ -8,8 +8,8 @@ use usm::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadySolver, Stead
 
 pub fn operation_model() -> Model {
     let sc = Scenario::from_toml_str(
-        include_str!("../../scenarios/usr60-operation.toml"),
-        "usr60-operation",
+        include_str!("../../scenarios/usr60-operation-400v.toml"),
+        "usr60-operation-400v",
     )
     .expect("scenario parses");
     Model::build(&sc).expect("model builds")
@@ -32,8 +32,8 @@ pub fn rel(a: f64, b: f64) -> f64 {
 /// operating one, so no parametric pair (model notes 6).
 pub fn one_wave_model() -> Model {
     let mut sc = Scenario::from_toml_str(
-        include_str!("../../scenarios/usr60-operation.toml"),
-        "usr60-operation",
+        include_str!("../../scenarios/usr60-operation-400v.toml"),
+        "usr60-operation-400v",
     )
     .expect("scenario parses");
     let n = sc.model.n_waves;

@@ -349,8 +349,8 @@ fn f64_of(v: &Value, field: &str) -> f64 {
 /// - held by stick, the stator's amplitude does not depend on the preload;
 /// - the threshold amplitude is proportional to the preload: one ratio
 ///   `A* / F` lies in every preload's bracket (the seed measured a rise
-///   that is "not proportional": the model lacks what breaks the scaling,
-///   such as a layer stiffening with compression);
+///   that is "not proportional": the smooth interface lacks what breaks the
+///   scaling; the rough one breaks it, next test);
 /// - the same sweep at 340 V and 300 N gives twice the 150 N chain's
 ///   amplitudes and speeds, and starts and stops in the same steps.
 #[test]
@@ -482,4 +482,63 @@ fn start_threshold_is_proportional_to_the_preload() {
             .collect()
     };
     assert_eq!(steps(&scaled["resonance"]), steps(&chains[1]["resonance"]));
+}
+
+/// The same threshold on the preset's rough interface
+/// (`study-start-threshold-rough.toml`: 100, 150, 250 N, 46.5 -> 42 kHz in
+/// 500 Hz steps). The preload now also sets the layer's normal stiffness
+/// (the interface's p0 / sigma* in series with the bulk layer), which breaks
+/// the `(V, F) -> (2V, 2F)` scaling above: the threshold still rises with the
+/// preload (each preload's bracket lies above the lower preload's), but less
+/// than proportionally, as the seed measured ("the increase in the amplitude
+/// threshold is not proportional to the increase in the axial preload",
+/// Section 4.2.2): the largest A*/F the 250 N bracket allows is below the
+/// smallest the 100 N bracket allows (measured 1.656e-9 against 1.754e-9 m/N).
+#[test]
+#[ignore]
+fn on_the_rough_interface_the_start_threshold_rises_less_than_the_preload() {
+    let (_, s) = run_study("study-start-threshold-rough", "start-threshold-rough");
+    let points = s["points"].as_array().unwrap();
+    assert!(points.iter().all(|p| p["status"] == "ok"));
+    let chains = s["chains"].as_array().unwrap();
+    assert_eq!(chains.len(), 3);
+    // (preload, amplitude at rest, amplitude turning) of each down-path start.
+    let brackets: Vec<(f64, f64, f64)> = chains
+        .iter()
+        .map(|c| {
+            let f_n = c["inputs"][0][1].as_f64().unwrap();
+            let t = transitions(&c["resonance"]);
+            let start = t
+                .iter()
+                .find(|t| t["path"] == "down" && t["event"] == "start")
+                .unwrap_or_else(|| panic!("{f_n} N: no start on the way down: {t:?}"));
+            let (rest, turning) = (
+                f64_of(start, "from_amplitude_m"),
+                f64_of(start, "to_amplitude_m"),
+            );
+            eprintln!(
+                "{f_n} N: starts between {} and {} Hz, A* in [{rest:.4e}, {turning:.4e}] m, A*/F in [{:.4e}, {:.4e}] m/N",
+                start["from_hz"],
+                start["to_hz"],
+                rest / f_n,
+                turning / f_n
+            );
+            (f_n, rest, turning)
+        })
+        .collect();
+    for w in brackets.windows(2) {
+        let ((f_lo, _, turning_lo), (f_hi, rest_hi, _)) = (w[0], w[1]);
+        assert!(
+            rest_hi > turning_lo,
+            "{f_hi} N's threshold bracket is not above {f_lo} N's"
+        );
+    }
+    let (f_first, rest_first, _) = brackets[0];
+    let (f_last, _, turning_last) = brackets[brackets.len() - 1];
+    assert!(
+        turning_last / f_last < rest_first / f_first,
+        "A*/F: {f_last} N up to {:.4e}, {f_first} N from {:.4e} m/N",
+        turning_last / f_last,
+        rest_first / f_first
+    );
 }

@@ -454,6 +454,10 @@ fn bad_study_inputs_name_the_field() {
             format!("engine = \"transient\"\n[set]\npreload_n = \"heavy\"\n{sweep}"),
             "set.preload_n = heavy: must be a number (only friction_law takes a name)",
         ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"interface_roughness_m\"\nvalues = [-1e-7]\n".into(),
+            "point 0 (interface_roughness_m = -0.0000001): motor.interface_roughness_m = -0.0000001: must be a finite number >= 0",
+        ),
     ];
     for (k, (body, needle)) in cases.iter().enumerate() {
         let file = study(&dir, &format!("bad{k}.toml"), body);

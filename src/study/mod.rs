@@ -56,6 +56,7 @@ pub const PARAMETERS: &[&str] = &[
     "torque_nm",
     "friction_coefficient",
     "friction_law",
+    "interface_roughness_m",
     "duration_s",
 ];
 
@@ -431,6 +432,8 @@ pub fn apply(sc: &mut Scenario, parameter: &str, value: &InputValue) -> Result<(
             sc.friction.mu0 = v;
         }
         "duration_s" => sc.simulation.duration_s = v,
+        // Validated with the other motor parameters when the point's model is built.
+        "interface_roughness_m" => sc.motor.interface_roughness_m = Some(v),
         other => {
             return Err(format!(
                 "\"{other}\": must be one of {}",

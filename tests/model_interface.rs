@@ -14,11 +14,15 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
 
-fn at_preload(force_n: f64, roughness_m: Option<f64>) -> Model {
+fn preset_at(force_n: f64, roughness_m: Option<f64>) -> Scenario {
     let mut sc = Scenario::preset("usr60").unwrap();
     sc.preload.force_n = force_n;
     sc.motor.interface_roughness_m = roughness_m;
-    Model::build(&sc).unwrap()
+    sc
+}
+
+fn at_preload(force_n: f64, roughness_m: Option<f64>) -> Model {
+    Model::build(&preset_at(force_n, roughness_m)).unwrap()
 }
 
 /// Bulk stiffness from the raw parameters: E (1 - nu) / ((1 + nu)(1 - 2 nu)) / h_c.
@@ -33,9 +37,7 @@ fn bulk(model: &Model) -> f64 {
 /// bulk shear modulus over h_c the stuck block would stand for a layer
 /// bonded without tooth or surface compliance.
 fn stuck_operating_hz(force_n: f64, roughness_m: Option<f64>) -> f64 {
-    let mut sc = Scenario::preset("usr60").unwrap();
-    sc.preload.force_n = force_n;
-    sc.motor.interface_roughness_m = roughness_m;
+    let mut sc = preset_at(force_n, roughness_m);
     sc.overrides.layer_shear_stiffness_n_m3 = Some(2.5e11);
     let model = Model::build(&sc).unwrap();
     let tables = modes::mode_tables(&model).unwrap();

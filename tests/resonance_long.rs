@@ -337,6 +337,19 @@ fn f64_of(v: &Value, field: &str) -> f64 {
         .unwrap_or_else(|| panic!("{field} in {v}"))
 }
 
+/// A start-threshold study (one chain per preload: 100, 150, 250 N) whose
+/// every point ran; its `summary.json`.
+fn run_three_preloads(name: &str, sub: &str) -> Value {
+    let (_, s) = run_study(name, sub);
+    assert!(s["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p["status"] == "ok"));
+    assert_eq!(s["chains"].as_array().unwrap().len(), 3);
+    s
+}
+
 /// Issue #11, seed Fig. 4.16: the stator amplitude the rotor needs to
 /// start (`study-start-threshold.toml`: 100, 150, 250 N; 170 V, Coulomb,
 /// no load, 48 -> 45.5 -> 48 kHz in 250 Hz steps).
@@ -356,11 +369,11 @@ fn f64_of(v: &Value, field: &str) -> f64 {
 #[test]
 #[ignore]
 fn start_threshold_is_proportional_to_the_preload() {
-    let (_, s) = run_study("study-start-threshold", "start-threshold");
-    let points = s["points"].as_array().unwrap();
-    assert!(points.iter().all(|p| p["status"] == "ok"));
-    let chains = s["chains"].as_array().unwrap();
-    assert_eq!(chains.len(), 3);
+    let s = run_three_preloads("study-start-threshold", "start-threshold");
+    let (points, chains) = (
+        s["points"].as_array().unwrap(),
+        s["chains"].as_array().unwrap(),
+    );
     let mut lowest = f64::MIN;
     let mut highest = f64::MAX;
     for c in chains {
@@ -497,11 +510,8 @@ fn start_threshold_is_proportional_to_the_preload() {
 #[test]
 #[ignore]
 fn on_the_rough_interface_the_start_threshold_rises_less_than_the_preload() {
-    let (_, s) = run_study("study-start-threshold-rough", "start-threshold-rough");
-    let points = s["points"].as_array().unwrap();
-    assert!(points.iter().all(|p| p["status"] == "ok"));
+    let s = run_three_preloads("study-start-threshold-rough", "start-threshold-rough");
     let chains = s["chains"].as_array().unwrap();
-    assert_eq!(chains.len(), 3);
     // (preload, amplitude at rest, amplitude turning) of each down-path start.
     let brackets: Vec<(f64, f64, f64)> = chains
         .iter()

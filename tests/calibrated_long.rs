@@ -8,7 +8,8 @@
 //! above it; squeal within about 100 Hz of resonance. All on the third of
 //! the ring the scenario models; on the whole ring a pair of ring orders 7
 //! and 2, which the third cannot hold, still grows at the operating point
-//! (docs/squeal.md; the last test). About 12 min: ignored by default, run
+//! (docs/squeal.md); a speed branch that closes on itself stops at its
+//! start. About 12 min: ignored by default, run
 //! in CI's long step.
 
 mod steady_common;
@@ -288,5 +289,89 @@ fn on_the_whole_ring_the_pair_of_orders_7_and_2_still_grows() {
         );
         assert!(f.reliable);
         assert_eq!(!f.stable, grows);
+    }
+}
+
+/// A speed sweep whose branch is a closed loop stops where it closes. On
+/// the rig with a less lossy layer (relaxation time 1e-7 s, a loss tangent
+/// of 0.026 at 40.8 kHz) the operation branch from the no-load speed folds at the
+/// largest torque, turns back up through the dragging quadrant, folds again
+/// and comes back through its start: the sweep stops there after two
+/// turning points instead of following the loop round until `max_steps`,
+/// and its last point, solved again at the start speed, is the first one
+/// to the steady solver's tolerance. Every point closes the power balance.
+#[test]
+#[ignore]
+fn a_closed_speed_branch_stops_at_its_start() {
+    use usm::steady::continuation::{ContinuationOptions, Parameter};
+    use usm::steady::{OperatingPoint, SteadyLoad};
+    let text = include_str!("../scenarios/usr60-operation.toml");
+    let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
+    sc.motor.layer_relaxation_time_s = Some(1e-7);
+    let model = Model::build(&sc).unwrap();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    op.frequency_hz = 40_800.0;
+    // The no-load state the motor reaches by a sweep down, then its speed
+    // prescribed: the operation branch.
+    op.load = SteadyLoad::Torque { torque_nm: 0.0 };
+    let no_load = solver.solve_swept_down(&op, 3000.0).unwrap();
+    let start_rpm = no_load.report.speed_rpm;
+    op.load = SteadyLoad::Speed {
+        speed_rpm: start_rpm,
+    };
+    let start = solver.solve(&op, Some(&no_load.unknowns)).unwrap();
+    let o = ContinuationOptions {
+        parameter: Parameter::SpeedRpm,
+        start: start_rpm,
+        end: 0.0,
+        points: 30,
+        max_steps: 3000,
+        corrector_iterations: 15,
+        max_turning_points: 0,
+    };
+    let b = solver.continuation(&op, &o, Some(&start.unknowns)).unwrap();
+    let tps: Vec<f64> = b
+        .turning_points
+        .iter()
+        .map(|&i| b.points[i].parameter)
+        .collect();
+    let (first, last) = (&b.points[0].report, &b.points.last().unwrap().report);
+    let largest = b
+        .points
+        .iter()
+        .map(|p| &p.report)
+        .max_by(|a, b| a.torque_nm.total_cmp(&b.torque_nm))
+        .unwrap();
+    println!(
+        "closed {} after {} steps; turning points {tps:?}; largest torque {:.4} N m at {:.2} rpm; start {:.6} N m {:.6} um, end {:.6} N m {:.6} um",
+        b.closed,
+        b.steps,
+        largest.torque_nm,
+        largest.speed_rpm,
+        first.torque_nm,
+        first.operating_amplitude_m * 1e6,
+        last.torque_nm,
+        last.operating_amplitude_m * 1e6
+    );
+    assert!(b.closed);
+    assert_eq!(tps.len(), 2, "{tps:?}");
+    // One fold below the start (the largest torque), one above (dragging).
+    assert!(tps[0] < start_rpm && tps[1] > start_rpm, "{tps:?}");
+    assert!(b.steps < o.max_steps / 10, "{} steps", b.steps);
+    assert_eq!(b.points.last().unwrap().parameter, start_rpm);
+    let da = (last.operating_amplitude_m - first.operating_amplitude_m).abs()
+        / first.operating_amplitude_m;
+    assert!(da < 1e-6, "amplitude differs by {da:e}");
+    assert!((last.torque_nm - first.torque_nm).abs() < 1e-6);
+    for p in &b.points {
+        let r = &p.report;
+        assert!(
+            r.power_balance_residual_w.abs() < 1e-9 * r.active_power_w.abs(),
+            "balance {:e} W of {} W at {} rpm",
+            r.power_balance_residual_w,
+            r.active_power_w,
+            r.speed_rpm
+        );
     }
 }

@@ -86,6 +86,13 @@ fn reversed_wave_mirrors_speed_and_torque() {
     );
     assert!(rel(a.operating_amplitude_m, b.operating_amplitude_m) < 1e-10);
     assert!(rel(a.active_power_w, b.active_power_w) < 1e-10);
+    // Driving and braking swap with the wave: the share is mirror-invariant.
+    assert!(
+        (a.braking_stress_share - b.braking_stress_share).abs() < 1e-9,
+        "{} vs {}",
+        a.braking_stress_share,
+        b.braking_stress_share
+    );
 
     // Torque mode at the mirrored torques: opposite speeds.
     let mut tf = fwd.point;
@@ -309,4 +316,39 @@ fn assert_forces_and_residuals(
             "equation {i}: residual {r:e} of scale {s:e}"
         );
     }
+}
+
+/// The braking share's exact limits. At 48 kHz the wave is small
+/// (0.16 um, full contact) and its surface points move at about 10 rpm: a
+/// rotor dragged forward at 150 rpm slips one way everywhere, so every
+/// shear stress on it brakes (share 1); driven backwards at 50 rpm, every
+/// stress drives it (share 0).
+#[test]
+fn braking_share_is_one_when_dragged_past_every_surface_point_and_zero_when_reversed() {
+    let model = operation_model();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut share = |rpm: f64| {
+        let st = solver.solve(&point(&model, F_HZ, rpm), None).unwrap();
+        // The crest's horizontal speed Omega k e w, as a rotor speed.
+        let crest_rpm = 2.0
+            * std::f64::consts::PI
+            * F_HZ
+            * model.geometry.operating_wave_number()
+            * model.stator.contact_offset_m
+            * st.report.operating_amplitude_m
+            * 60.0
+            / (2.0 * std::f64::consts::PI * model.geometry.contact_radius_m);
+        (st.report.braking_stress_share, crest_rpm)
+    };
+    let (dragged, crest_a) = share(150.0);
+    let (reversed, crest_b) = share(-50.0);
+    println!(
+        "braking share: {dragged} at 150 rpm (crest {crest_a:.1} rpm), {reversed} at -50 rpm (crest {crest_b:.1} rpm)"
+    );
+    assert!(
+        crest_a < 0.5 * 150.0 && crest_b < 0.5 * 50.0,
+        "{crest_a} {crest_b}"
+    );
+    assert!(dragged > 1.0 - 1e-12, "{dragged}");
+    assert!(reversed < 1e-12, "{reversed}");
 }

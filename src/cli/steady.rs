@@ -150,9 +150,42 @@ struct SweepOutput<'a> {
     steps: usize,
     contact_evaluations: usize,
     points: Vec<(f64, bool, &'a SteadyReport)>,
+    /// The branch came back through its first point and stops there.
+    closed: bool,
+    /// Speed sweeps: the branch point carrying the largest load torque.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    largest_torque: Option<LargestTorque>,
     /// Per point, with `--stability`.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     stability: Vec<PointStability>,
+}
+
+/// Where a speed sweep's branch carries its largest load torque: the motor's
+/// torque capacity at this drive (above the stall torque when the curve
+/// overhangs, seed Fig. 4.24).
+#[derive(serde::Serialize, Clone, Copy)]
+struct LargestTorque {
+    torque_nm: f64,
+    speed_rpm: f64,
+    operating_amplitude_m: f64,
+    contact_fraction: f64,
+    braking_stress_share: f64,
+}
+
+impl LargestTorque {
+    fn of(points: &[(f64, bool, &SteadyReport)]) -> Option<Self> {
+        points
+            .iter()
+            .map(|p| p.2)
+            .max_by(|a, b| a.torque_nm.total_cmp(&b.torque_nm))
+            .map(|r| LargestTorque {
+                torque_nm: r.torque_nm,
+                speed_rpm: r.speed_rpm,
+                operating_amplitude_m: r.operating_amplitude_m,
+                contact_fraction: r.contact_fraction,
+                braking_stress_share: r.braking_stress_share,
+            })
+    }
 }
 
 /// A branch point's stability (`--stability`).
@@ -389,7 +422,16 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             .iter()
             .map(|p| (p.parameter, p.turning_point, &p.report))
             .collect(),
+        closed: branch.closed,
+        largest_torque: None,
         stability,
+    };
+    let out = SweepOutput {
+        largest_torque: match parameter {
+            Parameter::SpeedRpm => LargestTorque::of(&out.points),
+            Parameter::FrequencyHz => None,
+        },
+        ..out
     };
     if let Some(csv) = &args.csv {
         write_csv(csv, &out.points, parameter.name())?;
@@ -493,7 +535,7 @@ fn point_text(r: &SteadyReport) -> String {
          output power      {:12.5} W, efficiency {:.4}\n\
          losses            stator {:.5} W, rotor {:.5} W, slip {:.5} W, layer {:.5} + {:.5} W\n\
          balance residual  {:12.3e} W\n\
-         normal force      {:12.4} N, contact {:.4}, stick {:.4}, {} zones\n\
+         normal force      {:12.4} N, contact {:.4}, stick {:.4}, {} zones, braking share of the shear {:.4}\n\
          Newton            {} iterations, residual {:.2e}, {} contact evaluations\n",
         r.frequency_hz,
         r.wave_speed_m_s,
@@ -523,6 +565,7 @@ fn point_text(r: &SteadyReport) -> String {
         r.contact_fraction,
         r.stick_fraction,
         r.zones.len(),
+        r.braking_stress_share,
         r.newton_iterations,
         r.residual,
         r.contact_evaluations
@@ -581,6 +624,19 @@ fn sweep_text(o: &SweepOutput) -> String {
     } else {
         s.push_str(&format!("turning points at {:?}\n", o.turning_points));
     }
+    if o.closed {
+        s.push_str("the branch is closed: it came back through its first point, and stops there\n");
+    }
+    if let Some(m) = o.largest_torque {
+        s.push_str(&format!(
+            "largest torque {:.5} N m at {:.4} rpm ({:.5} um, contact {:.4}, braking share of the shear {:.4})\n",
+            m.torque_nm,
+            m.speed_rpm,
+            m.operating_amplitude_m * 1e6,
+            m.contact_fraction,
+            m.braking_stress_share
+        ));
+    }
     if let Some(d) = o.direction {
         if o.jumps.is_empty() {
             s.push_str(&format!(
@@ -618,11 +674,11 @@ fn write_csv(
     name: &str,
 ) -> Result<(), CliError> {
     let mut s = format!(
-        "{name},turning_point,frequency_hz,speed_rpm,torque_nm,operating_amplitude_m,operating_phase_deg,rotor_axial_position_m,current_a_a,current_a_phase_deg,current_b_a,active_power_w,reactive_power_var,output_power_w,efficiency,stator_damping_loss_w,rotor_damping_loss_w,slip_loss_w,layer_viscous_zone_loss_w,layer_viscous_free_loss_w,normal_force_n,contact_fraction,stick_fraction,zones,residual\n"
+        "{name},turning_point,frequency_hz,speed_rpm,torque_nm,operating_amplitude_m,operating_phase_deg,rotor_axial_position_m,current_a_a,current_a_phase_deg,current_b_a,active_power_w,reactive_power_var,output_power_w,efficiency,stator_damping_loss_w,rotor_damping_loss_w,slip_loss_w,layer_viscous_zone_loss_w,layer_viscous_free_loss_w,normal_force_n,contact_fraction,stick_fraction,braking_stress_share,zones,residual\n"
     );
     for (p, tp, r) in points {
         s.push_str(&format!(
-            "{p},{tp},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{p},{tp},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.frequency_hz,
             r.speed_rpm,
             r.torque_nm,
@@ -644,6 +700,7 @@ fn write_csv(
             r.normal_force_n,
             r.contact_fraction,
             r.stick_fraction,
+            r.braking_stress_share,
             r.zones.len(),
             r.residual
         ));

@@ -10,6 +10,8 @@
 //! also give the next tangent). A sign change of `t_mu = d mu / ds` between
 //! two points brackets a turning point; it is located by bisection on the
 //! step length from the earlier point until `|t_mu| <` [`TURNING_TOLERANCE`].
+//! A branch that comes back through its start state is closed and stops
+//! there ([`CLOSURE_TOLERANCE`]).
 
 #![allow(clippy::needless_range_loop)] // index arithmetic over scaled vectors reads clearer
 
@@ -20,6 +22,13 @@ use super::{Eval, OperatingPoint, SteadyError, SteadyLoad, SteadyReport, SteadyS
 
 /// `|d mu / ds|` below which a located turning point is accepted.
 pub const TURNING_TOLERANCE: f64 = 1e-6;
+
+/// Largest gap, in unknowns scaled by the start's operating amplitude,
+/// between the branch crossing its start value again and the start state
+/// for the branch to count as closed (distinct branches at one parameter
+/// value differ by a good part of the amplitude).
+pub const CLOSURE_TOLERANCE: f64 = 0.02;
+
 /// Scaled residual at which a corrector stops.
 pub const CORRECTOR_TOLERANCE: f64 = 1e-9;
 
@@ -108,6 +117,10 @@ pub struct Branch {
     /// exact solve at the end value failed after the branch had reached it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_error: Option<String>,
+    /// The branch came back through its first point (a closed loop between
+    /// turning points): it stops there, each turning point listed once, and
+    /// its last point is the start re-solved at the start value.
+    pub closed: bool,
 }
 
 struct Work {
@@ -437,6 +450,8 @@ impl SteadySolver<'_> {
         let mut points = vec![self.branch_point(op, par, &w, &y, t[nu], false)?];
         let mut turning = Vec::new();
         let mut end_error = None;
+        let mut closed = false;
+        let y_start = y.clone();
         let end_mu = options.end / mu_scale;
         let mut steps = 0;
         while steps < options.max_steps {
@@ -534,6 +549,33 @@ impl SteadySolver<'_> {
                     break;
                 }
             }
+            // Back through the start value, in the start's direction, after
+            // two turning points: the branch is closed if the state there is
+            // the start's (scaled unknowns within CLOSURE_TOLERANCE); without
+            // this a loop is followed round until max_steps.
+            let mu0 = options.start / mu_scale;
+            if turning.len() >= 2
+                && (y[nu] - mu0) * span.signum() < 0.0
+                && (yn[nu] - mu0) * span.signum() >= 0.0
+            {
+                let frac = (mu0 - y[nu]) / (yn[nu] - y[nu]);
+                let gap = (0..nu)
+                    .map(|i| (y[i] + frac * (yn[i] - y[i]) - y_start[i]).abs())
+                    .fold(0.0, f64::max);
+                if gap < CLOSURE_TOLERANCE {
+                    let xg: Vec<f64> = (0..nu).map(|i| y_start[i] * w.col[i]).collect();
+                    let st = self.solve(&op0, Some(&xg))?;
+                    points.push(BranchPoint {
+                        parameter: options.start,
+                        parameter_rate: tn[nu],
+                        turning_point: false,
+                        report: st.report,
+                        unknowns: st.unknowns,
+                    });
+                    closed = true;
+                    break;
+                }
+            }
             points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
             // Folded back behind the start by half the range: the branch
             // does not reach the end (a quasi-static sweep would jump).
@@ -563,6 +605,7 @@ impl SteadySolver<'_> {
             points,
             turning_points: turning,
             end_error,
+            closed,
             steps,
             contact_evaluations: self.evaluations - evals0,
         })

@@ -381,6 +381,12 @@ pub struct SteadyReport {
     pub normal_force_n: f64,
     pub contact_fraction: f64,
     pub stick_fraction: f64,
+    /// Share of the tangential stress on the rotor, `int |tau|`, that acts
+    /// against the wave's driving direction (opposite to the wave's travel):
+    /// 0 while every stress drives, as the seed supposes up to the largest
+    /// torque (Section 4.4.5); 1 where the rotor is dragged past every
+    /// surface point.
+    pub braking_stress_share: f64,
     /// Zones at wave-frame time 0 (model coordinates).
     pub zones: Vec<ZoneReport>,
     pub newton_iterations: usize,
@@ -1336,6 +1342,12 @@ impl<'m> SteadySolver<'m> {
             normal_force_n: sm.normal_resultant_n / frac,
             contact_fraction: sm.contact_fraction,
             stick_fraction: sm.stick_fraction,
+            braking_stress_share: if lifted {
+                0.0
+            } else {
+                // The rotor is driven against the wave's travel.
+                braking_stress_share(&self.sol, -fr.direction)
+            },
             zones: if lifted {
                 Vec::new()
             } else {
@@ -1393,5 +1405,28 @@ fn rate_into(basis: &FourierBasis, q: &[f64], wave_speed_m_s: f64, out: &mut [f6
         let (a, b) = (q[2 * j - 1], q[2 * j]);
         out[2 * j - 1] = -wave_speed_m_s * kj * b;
         out[2 * j] = wave_speed_m_s * kj * a;
+    }
+}
+
+/// Samples per period for [`SteadyReport::braking_stress_share`]: the
+/// zones span hundreds of the layer's points, so 4096 resolve the sign
+/// changes to a quarter of a layer point at 64 per wavelength.
+const BRAKING_SAMPLES: usize = 4096;
+
+/// `int max(0, -d tau) dx / int |tau| dx` over one period (midpoint rule),
+/// `d` the driving direction of the stress on the rotor along `+x`.
+fn braking_stress_share(sol: &ContactSolution, driving_direction: f64) -> f64 {
+    let l = sol.length_m();
+    let (mut braking, mut total) = (0.0, 0.0);
+    for k in 0..BRAKING_SAMPLES {
+        let x = (k as f64 + 0.5) * l / BRAKING_SAMPLES as f64;
+        let tau = sol.stresses_at(x).shear_stress_pa;
+        total += tau.abs();
+        braking += (-driving_direction * tau).max(0.0);
+    }
+    if total > 0.0 {
+        braking / total
+    } else {
+        0.0
     }
 }

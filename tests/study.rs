@@ -458,6 +458,10 @@ fn bad_study_inputs_name_the_field() {
             "engine = \"transient\"\n[[sweep]]\nparameter = \"interface_roughness_m\"\nvalues = [-1e-7]\n".into(),
             "point 0 (interface_roughness_m = -0.0000001): motor.interface_roughness_m = -0.0000001: must be a finite number >= 0",
         ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"layer_relaxation_time_s\"\nvalues = [-4e-7]\n".into(),
+            "point 0 (layer_relaxation_time_s = -0.0000004): motor.layer_relaxation_time_s = -0.0000004: must be a finite number >= 0",
+        ),
     ];
     for (k, (body, needle)) in cases.iter().enumerate() {
         let file = study(&dir, &format!("bad{k}.toml"), body);

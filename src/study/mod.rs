@@ -57,6 +57,7 @@ pub const PARAMETERS: &[&str] = &[
     "friction_coefficient",
     "friction_law",
     "interface_roughness_m",
+    "layer_relaxation_time_s",
     "duration_s",
 ];
 
@@ -434,6 +435,7 @@ pub fn apply(sc: &mut Scenario, parameter: &str, value: &InputValue) -> Result<(
         "duration_s" => sc.simulation.duration_s = v,
         // Validated with the other motor parameters when the point's model is built.
         "interface_roughness_m" => sc.motor.interface_roughness_m = Some(v),
+        "layer_relaxation_time_s" => sc.motor.layer_relaxation_time_s = Some(v),
         other => {
             return Err(format!(
                 "\"{other}\": must be one of {}",

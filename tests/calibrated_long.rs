@@ -9,8 +9,8 @@
 //! the ring the scenario models; on the whole ring a pair of ring orders 7
 //! and 2, which the third cannot hold, still grows at the operating point
 //! (docs/squeal.md); a speed branch that closes on itself stops at its
-//! start. About 12 min: ignored by default, run
-//! in CI's long step.
+//! start; the transient drops the load only above the steady torque
+//! capacity. About 14 min: ignored by default, run in CI's long step.
 
 mod steady_common;
 
@@ -374,4 +374,90 @@ fn a_closed_speed_branch_stops_at_its_start() {
             r.speed_rpm
         );
     }
+}
+
+/// The steady solver's torque capacity and the transient agree: at 40.8 kHz
+/// the speed sweep's largest torque is `T_max` (0.164 N m). Started on the
+/// steady state at 0.85 `T_max`, the transient holds that load on the
+/// operation branch (above the fold's speed, at the steady speed to the
+/// 2 % of the layer's first-order error at 64 points per wavelength); with
+/// the load raised to 1.15 `T_max` at t = 0 it finds no state there and
+/// the rotor comes down below half the fold's speed within 8 ms. The 15 %
+/// margins exceed the transient's torque error at 64 points (0.011 N m,
+/// 7 % of `T_max`, docs/study.md).
+#[test]
+#[ignore]
+fn the_transient_drops_the_load_only_above_the_steady_torque_capacity() {
+    use usm::steady::continuation::{ContinuationOptions, Parameter};
+    use usm::steady::{OperatingPoint, SteadyLoad};
+    let model = calibrated();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    op.frequency_hz = 40_800.0;
+    op.load = SteadyLoad::Torque { torque_nm: 0.0 };
+    let no_load = solver.solve_swept_down(&op, 5000.0).unwrap();
+    let start_rpm = no_load.report.speed_rpm;
+    op.load = SteadyLoad::Speed {
+        speed_rpm: start_rpm,
+    };
+    let start = solver.solve(&op, Some(&no_load.unknowns)).unwrap();
+    let o = ContinuationOptions {
+        parameter: Parameter::SpeedRpm,
+        start: start_rpm,
+        end: 0.0,
+        points: 40,
+        max_steps: 4000,
+        corrector_iterations: 15,
+        max_turning_points: 1,
+    };
+    let b = solver.continuation(&op, &o, Some(&start.unknowns)).unwrap();
+    let fold_rpm = b.points[b.turning_points[0]].parameter;
+    let (i_max, best) = b.points[..b.turning_points[0]]
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.report.torque_nm.total_cmp(&b.1.report.torque_nm))
+        .unwrap();
+    let t_max = best.report.torque_nm;
+    // The state at 0.85 T_max on the faster part of the branch.
+    let below = 0.85 * t_max;
+    let guess = b.points[..i_max]
+        .iter()
+        .min_by(|p, q| {
+            (p.report.torque_nm - below)
+                .abs()
+                .total_cmp(&(q.report.torque_nm - below).abs())
+        })
+        .unwrap();
+    op.load = SteadyLoad::Torque { torque_nm: below };
+    let state = solver.solve(&op, Some(&guess.unknowns)).unwrap();
+    println!(
+        "largest torque {t_max:.4} N m at {:.2} rpm, fold at {fold_rpm:.2} rpm; at {below:.4} N m: {:.2} rpm",
+        best.report.speed_rpm, state.report.speed_rpm
+    );
+
+    let hold = run_from(&model, &state, 0.0, 6e-3, "capacity-hold");
+    let held = window(&hold, 4e-3, 6e-3).mean_speed_rpm;
+    let _ = std::fs::remove_file(&hold);
+    let mut sc = state.scenario(&model.scenario);
+    sc.load.torque_nm = 1.15 * t_max;
+    sc.simulation.duration_s = 8e-3;
+    let over = Model::build(&sc).unwrap();
+    let dropped = run_and_analyze(
+        &over,
+        RunOptions::from_model(&over),
+        "capacity-over",
+        7e-3,
+        8e-3,
+    )
+    .mean_speed_rpm;
+    println!(
+        "transient: {held:.2} rpm over 4-6 ms at 0.85 T_max; {dropped:.2} rpm over 7-8 ms at 1.15 T_max"
+    );
+    assert!(held > fold_rpm, "{held} rpm");
+    assert!(
+        (held - state.report.speed_rpm).abs() < 0.02 * state.report.speed_rpm,
+        "{held} against {}",
+        state.report.speed_rpm
+    );
+    assert!(dropped < 0.5 * fold_rpm, "{dropped} rpm");
 }

@@ -292,6 +292,43 @@ fn on_the_whole_ring_the_pair_of_orders_7_and_2_still_grows() {
     }
 }
 
+/// The speed sweep at 40.8 kHz from the no-load state a sweep down reaches
+/// (solved 5 kHz above, continued down) towards rest: the solver, the
+/// operating point (speed mode) and the branch (`100 points` steps at most).
+fn speed_branch_from_no_load(
+    model: &Model,
+    points: usize,
+    max_turning_points: usize,
+) -> (
+    SteadySolver<'_>,
+    usm::steady::OperatingPoint,
+    usm::steady::continuation::Branch,
+) {
+    use usm::steady::continuation::{ContinuationOptions, Parameter};
+    use usm::steady::{OperatingPoint, SteadyLoad};
+    let mut solver = SteadySolver::new(model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    op.frequency_hz = 40_800.0;
+    op.load = SteadyLoad::Torque { torque_nm: 0.0 };
+    let no_load = solver.solve_swept_down(&op, 5000.0).unwrap();
+    let start_rpm = no_load.report.speed_rpm;
+    op.load = SteadyLoad::Speed {
+        speed_rpm: start_rpm,
+    };
+    let start = solver.solve(&op, Some(&no_load.unknowns)).unwrap();
+    let o = ContinuationOptions {
+        parameter: Parameter::SpeedRpm,
+        start: start_rpm,
+        end: 0.0,
+        points,
+        max_steps: 100 * points,
+        corrector_iterations: 15,
+        max_turning_points,
+    };
+    let b = solver.continuation(&op, &o, Some(&start.unknowns)).unwrap();
+    (solver, op, b)
+}
+
 /// A speed sweep whose branch is a closed loop stops where it closes. On
 /// the rig with a less lossy layer (relaxation time 1e-7 s, a loss tangent
 /// of 0.026 at 40.8 kHz) the operation branch from the no-load speed folds at the
@@ -303,34 +340,12 @@ fn on_the_whole_ring_the_pair_of_orders_7_and_2_still_grows() {
 #[test]
 #[ignore]
 fn a_closed_speed_branch_stops_at_its_start() {
-    use usm::steady::continuation::{ContinuationOptions, Parameter};
-    use usm::steady::{OperatingPoint, SteadyLoad};
     let text = include_str!("../scenarios/usr60-operation.toml");
     let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
     sc.motor.layer_relaxation_time_s = Some(1e-7);
     let model = Model::build(&sc).unwrap();
-    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
-    let mut op = OperatingPoint::from_scenario(&model.scenario);
-    op.frequency_hz = 40_800.0;
-    // The no-load state the motor reaches by a sweep down, then its speed
-    // prescribed: the operation branch.
-    op.load = SteadyLoad::Torque { torque_nm: 0.0 };
-    let no_load = solver.solve_swept_down(&op, 3000.0).unwrap();
-    let start_rpm = no_load.report.speed_rpm;
-    op.load = SteadyLoad::Speed {
-        speed_rpm: start_rpm,
-    };
-    let start = solver.solve(&op, Some(&no_load.unknowns)).unwrap();
-    let o = ContinuationOptions {
-        parameter: Parameter::SpeedRpm,
-        start: start_rpm,
-        end: 0.0,
-        points: 30,
-        max_steps: 3000,
-        corrector_iterations: 15,
-        max_turning_points: 0,
-    };
-    let b = solver.continuation(&op, &o, Some(&start.unknowns)).unwrap();
+    let (_, _, b) = speed_branch_from_no_load(&model, 30, 0);
+    let o_max_steps = 100 * 30;
     let tps: Vec<f64> = b
         .turning_points
         .iter()
@@ -357,8 +372,9 @@ fn a_closed_speed_branch_stops_at_its_start() {
     assert!(b.closed);
     assert_eq!(tps.len(), 2, "{tps:?}");
     // One fold below the start (the largest torque), one above (dragging).
+    let start_rpm = b.points[0].parameter;
     assert!(tps[0] < start_rpm && tps[1] > start_rpm, "{tps:?}");
-    assert!(b.steps < o.max_steps / 10, "{} steps", b.steps);
+    assert!(b.steps < o_max_steps / 10, "{} steps", b.steps);
     assert_eq!(b.points.last().unwrap().parameter, start_rpm);
     let da = (last.operating_amplitude_m - first.operating_amplitude_m).abs()
         / first.operating_amplitude_m;
@@ -388,29 +404,9 @@ fn a_closed_speed_branch_stops_at_its_start() {
 #[test]
 #[ignore]
 fn the_transient_drops_the_load_only_above_the_steady_torque_capacity() {
-    use usm::steady::continuation::{ContinuationOptions, Parameter};
-    use usm::steady::{OperatingPoint, SteadyLoad};
+    use usm::steady::SteadyLoad;
     let model = calibrated();
-    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
-    let mut op = OperatingPoint::from_scenario(&model.scenario);
-    op.frequency_hz = 40_800.0;
-    op.load = SteadyLoad::Torque { torque_nm: 0.0 };
-    let no_load = solver.solve_swept_down(&op, 5000.0).unwrap();
-    let start_rpm = no_load.report.speed_rpm;
-    op.load = SteadyLoad::Speed {
-        speed_rpm: start_rpm,
-    };
-    let start = solver.solve(&op, Some(&no_load.unknowns)).unwrap();
-    let o = ContinuationOptions {
-        parameter: Parameter::SpeedRpm,
-        start: start_rpm,
-        end: 0.0,
-        points: 40,
-        max_steps: 4000,
-        corrector_iterations: 15,
-        max_turning_points: 1,
-    };
-    let b = solver.continuation(&op, &o, Some(&start.unknowns)).unwrap();
+    let (mut solver, mut op, b) = speed_branch_from_no_load(&model, 40, 1);
     let fold_rpm = b.points[b.turning_points[0]].parameter;
     let (i_max, best) = b.points[..b.turning_points[0]]
         .iter()

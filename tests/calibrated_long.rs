@@ -344,8 +344,8 @@ fn a_closed_speed_branch_stops_at_its_start() {
     let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
     sc.motor.layer_relaxation_time_s = Some(1e-7);
     let model = Model::build(&sc).unwrap();
-    let (_, _, b) = speed_branch_from_no_load(&model, 30, 0);
-    let o_max_steps = 100 * 30;
+    let points = 30;
+    let (_, _, b) = speed_branch_from_no_load(&model, points, 0);
     let tps: Vec<f64> = b
         .turning_points
         .iter()
@@ -374,7 +374,8 @@ fn a_closed_speed_branch_stops_at_its_start() {
     // One fold below the start (the largest torque), one above (dragging).
     let start_rpm = b.points[0].parameter;
     assert!(tps[0] < start_rpm && tps[1] > start_rpm, "{tps:?}");
-    assert!(b.steps < o_max_steps / 10, "{} steps", b.steps);
+    // Not followed round until max_steps (100 per point).
+    assert!(b.steps < 100 * points / 10, "{} steps", b.steps);
     assert_eq!(b.points.last().unwrap().parameter, start_rpm);
     let da = (last.operating_amplitude_m - first.operating_amplitude_m).abs()
         / first.operating_amplitude_m;

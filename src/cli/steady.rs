@@ -173,10 +173,11 @@ struct LargestTorque {
 }
 
 impl LargestTorque {
-    fn of(points: &[(f64, bool, &SteadyReport)]) -> Option<Self> {
-        points
+    fn of(branch: &Branch) -> Option<Self> {
+        branch
+            .points
             .iter()
-            .map(|p| p.2)
+            .map(|p| &p.report)
             .max_by(|a, b| a.torque_nm.total_cmp(&b.torque_nm))
             .map(|r| LargestTorque {
                 torque_nm: r.torque_nm,
@@ -423,15 +424,11 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             .map(|p| (p.parameter, p.turning_point, &p.report))
             .collect(),
         closed: branch.closed,
-        largest_torque: None,
-        stability,
-    };
-    let out = SweepOutput {
         largest_torque: match parameter {
-            Parameter::SpeedRpm => LargestTorque::of(&out.points),
+            Parameter::SpeedRpm => LargestTorque::of(&branch),
             Parameter::FrequencyHz => None,
         },
-        ..out
+        stability,
     };
     if let Some(csv) = &args.csv {
         write_csv(csv, &out.points, parameter.name())?;

@@ -353,8 +353,46 @@ fn read_record_at(
 }
 
 fn parse_at<'a>(path: &Path, bytes: &'a [u8]) -> Result<Record<'a>, RecordError> {
-    mcap::parse_record(bytes[0], &bytes[9..])
-        .map_err(|e| RecordError::mcap(path, "parsing an indexed record", e))
+    parse_record(path, "parsing an indexed record", bytes[0], &bytes[9..])
+}
+
+/// `mcap::parse_record`, after checking what mcap 0.26 does not: an
+/// attachment's body must hold its CRC after the header (mcap slices
+/// `body[header_len..body.len() - 4]` and panics on a shorter body).
+fn parse_record<'a>(
+    path: &Path,
+    doing: &'static str,
+    opcode: u8,
+    body: &'a [u8],
+) -> Result<Record<'a>, RecordError> {
+    if opcode == mcap::records::op::ATTACHMENT && !attachment_has_crc_room(body) {
+        return Err(RecordError::Corrupt {
+            path: path.to_path_buf(),
+            detail: format!(
+                "{doing}: an attachment record of {} bytes is shorter than its header and CRC",
+                body.len()
+            ),
+        });
+    }
+    mcap::parse_record(opcode, body).map_err(|e| RecordError::mcap(path, doing, e))
+}
+
+/// Whether an attachment body (log time, create time, name, media type,
+/// data length, data, CRC) has at least 4 bytes after its header. A body too
+/// short for the header itself passes: mcap refuses that one cleanly.
+fn attachment_has_crc_room(body: &[u8]) -> bool {
+    let string_end = |at: usize| -> Option<usize> {
+        let len = body.get(at..at + 4)?;
+        let len = u32::from_le_bytes(len.try_into().ok()?) as usize;
+        at.checked_add(4)?.checked_add(len)
+    };
+    let Some(header_len) = string_end(16)
+        .and_then(string_end)
+        .and_then(|end| end.checked_add(8))
+    else {
+        return true;
+    };
+    header_len > body.len() || body.len() - header_len >= 4
 }
 
 fn bad_index(path: &Path, what: &str) -> RecordError {
@@ -518,8 +556,7 @@ where
                 reader.notify_read(got);
             }
             Ok(LinearReadEvent::Record { opcode, data }) => {
-                let record = mcap::parse_record(opcode, data)
-                    .map_err(|e| RecordError::mcap(path, "parsing a record", e))?;
+                let record = parse_record(path, "parsing a record", opcode, data)?;
                 if matches!(record, Record::DataEnd(_)) {
                     return Ok(());
                 }
@@ -540,4 +577,46 @@ where
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An attachment body as the MCAP spec lays it out, CRC 0 (unchecked).
+    fn attachment_body(name: &str, media_type: &str, data: &[u8]) -> Vec<u8> {
+        let mut b = Vec::new();
+        b.extend_from_slice(&1u64.to_le_bytes());
+        b.extend_from_slice(&2u64.to_le_bytes());
+        for s in [name, media_type] {
+            b.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            b.extend_from_slice(s.as_bytes());
+        }
+        b.extend_from_slice(&(data.len() as u64).to_le_bytes());
+        b.extend_from_slice(data);
+        b.extend_from_slice(&0u32.to_le_bytes());
+        b
+    }
+
+    #[test]
+    fn an_attachment_without_room_for_its_crc_is_refused_not_a_panic() {
+        let path = Path::new("t.mcap");
+        let op = mcap::records::op::ATTACHMENT;
+        let body = attachment_body("scenario.toml", "text/plain", b"abc");
+        match parse_record(path, "parsing", op, &body) {
+            Ok(Record::Attachment { data, .. }) => assert_eq!(&*data, b"abc"),
+            other => panic!("intact attachment: {other:?}"),
+        }
+        // Header 16 + (4 + 13) + (4 + 10) + 8 = 55 bytes; cut 0-3 bytes after it
+        // (the CI fuzz case: mcap 0.26 sliced past the end and panicked).
+        let header_len = 55;
+        for extra in 0..4 {
+            let cut = &body[..header_len + extra];
+            assert!(!attachment_has_crc_room(cut), "{extra} bytes after the header");
+            let err = parse_record(path, "parsing", op, cut).unwrap_err();
+            assert!(err.to_string().contains("shorter than its header and CRC"), "{err}");
+        }
+        // Too short for the header: mcap's own error, also no panic.
+        assert!(parse_record(path, "parsing", op, &body[..30]).is_err());
+    }
 }

@@ -458,3 +458,73 @@ fn the_transient_drops_the_load_only_above_the_steady_torque_capacity() {
     );
     assert!(dropped < 0.5 * fold_rpm, "{dropped} rpm");
 }
+
+/// The loaded motor's admittance near resonance is the free stator's
+/// Butterworth-Van Dyke circle with the motor's losses in its motional
+/// branch. The piezo's coupling `Theta` (charge per modal displacement) does
+/// not see the rotor, so at no load `R = R_s P_active / P_stator`; with
+/// `omega C0` taken at the phase minimum, `u = 2 R omega C0` is the free
+/// stator's `u_f = tan((phi_f + 90 deg) / 2)` times `f / f_f` over the
+/// stator's share of the input, and the lowest phase is `2 atan(u) - 90 deg`.
+/// That holds at the rig (170 V: the layer's loss larger than the
+/// stator's), with a less lossy layer (1e-7 s) and in full contact (100 V:
+/// the stator's share 0.09). Tolerance 0.5 deg: `omega C0` frozen over the
+/// circle errs by `1/(2 Q_eff)` relative (at most 0.2 deg here) and the
+/// contact's stresses carry harmonics of the drive that the first-harmonic
+/// admittance does not see. The seed's traveling-wave phase drops to 20 deg
+/// (Fig. 4.15); docs/squeal.md, "The assembled motor's admittance phase".
+#[test]
+#[ignore]
+fn the_loaded_admittance_phase_is_the_free_stators_circle_with_the_motors_losses() {
+    let text = include_str!("../scenarios/usr60-operation.toml");
+    let free = usm::model::admittance::stator_admittance_summary(&calibrated());
+    let u_free = ((free.phase_minimum_deg + 90.0) / 2.0).to_radians().tan();
+    for (label, relaxation_time_s, voltage_v) in [
+        ("rig", None, 170.0),
+        ("layer 1e-7 s", Some(1e-7), 170.0),
+        ("full contact", None, 100.0),
+    ] {
+        let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
+        sc.motor.layer_relaxation_time_s = relaxation_time_s.or(sc.motor.layer_relaxation_time_s);
+        sc.excitation.voltage_a_v = voltage_v;
+        sc.excitation.voltage_b_v = voltage_v;
+        let model = Model::build(&sc).unwrap();
+        let (_, _, branch) = sweep_down_branch(&model, 0.0, 44_000.0);
+        let end = branch.turning_points.first().copied();
+        let upper = &branch.points[..=end.unwrap_or(branch.points.len() - 1)];
+        let k = (1..upper.len() - 1)
+            .min_by(|&a, &b| {
+                let phase = |i: usize| upper[i].report.current_a.phase_deg;
+                phase(a).total_cmp(&phase(b))
+            })
+            .unwrap();
+        // The parabola through the lowest sample and its neighbours.
+        let (f, p): (Vec<f64>, Vec<f64>) = (k - 1..=k + 1)
+            .map(|i| (upper[i].parameter, upper[i].report.current_a.phase_deg))
+            .unzip();
+        let d1 = (p[1] - p[0]) / (f[1] - f[0]);
+        let d2 = (p[2] - p[1]) / (f[2] - f[1]);
+        let curvature = (d2 - d1) / (f[2] - f[0]);
+        let vertex_hz = 0.5 * (f[0] + f[1]) - d1 / (2.0 * curvature);
+        let phase_min =
+            p[1] + d1 * (vertex_hz - f[1]) + curvature * (vertex_hz - f[0]) * (vertex_hz - f[1]);
+        let r = &upper[k].report;
+        assert!(r.output_power_w.abs() < 1e-6 * r.active_power_w, "no load");
+        let stator_share = r.stator_damping_loss_w / r.active_power_w;
+        let u = u_free * (vertex_hz / free.resonance_hz) / stator_share;
+        let predicted = (2.0 * u.atan()).to_degrees() - 90.0;
+        println!(
+            "{label}: phase minimum {phase_min:.2} deg at {vertex_hz:.0} Hz ({:.2} um, {:.1} rpm, contact {:.3}); stator's share of {:.3} W {stator_share:.3}, layer {:.3} W, slip {:.3} W; circle {predicted:.2} deg",
+            r.operating_amplitude_m * 1e6,
+            r.speed_rpm,
+            r.contact_fraction,
+            r.active_power_w,
+            r.layer_viscous_zone_loss_w + r.layer_viscous_free_loss_w,
+            r.slip_loss_w,
+        );
+        assert!(
+            (phase_min - predicted).abs() < 0.5,
+            "{label}: {phase_min:.2} against {predicted:.2} deg"
+        );
+    }
+}

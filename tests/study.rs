@@ -255,6 +255,11 @@ fn steady_speed_torque_is_monotone_and_mirrors_with_the_phase() {
             num(&fp[fk], "operating_amplitude_m"),
         );
         assert!((ab - af).abs() < 1e-9 * af, "{ab} vs {af}");
+        // Electrode A's admittance is the mirrored motor's.
+        for key in ["admittance_s", "admittance_phase_deg"] {
+            let (yb, yf) = (num(&bp[bk], key), num(&fp[fk], key));
+            assert!((yb - yf).abs() < 1e-9 * yf.abs(), "{key}: {yb} vs {yf}");
+        }
     }
     for ext in ["svg", "png"] {
         assert!(of

@@ -782,6 +782,11 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
             ("current_amplitude", "current amplitude [A]", |r| {
                 r.current_amplitude_a
             }),
+            (
+                "admittance_phase",
+                "admittance phase of electrode A [deg]",
+                |r| r.admittance_phase_deg,
+            ),
         ],
         Protocol::Points | Protocol::SpeedCycle | Protocol::ResonanceSweep => vec![
             ("speed_rpm", "speed [rpm]", |r| r.speed_rpm),

@@ -612,9 +612,15 @@ mod tests {
         let header_len = 55;
         for extra in 0..4 {
             let cut = &body[..header_len + extra];
-            assert!(!attachment_has_crc_room(cut), "{extra} bytes after the header");
+            assert!(
+                !attachment_has_crc_room(cut),
+                "{extra} bytes after the header"
+            );
             let err = parse_record(path, "parsing", op, cut).unwrap_err();
-            assert!(err.to_string().contains("shorter than its header and CRC"), "{err}");
+            assert!(
+                err.to_string().contains("shorter than its header and CRC"),
+                "{err}"
+            );
         }
         // Too short for the header: mcap's own error, also no panic.
         assert!(parse_record(path, "parsing", op, &body[..30]).is_err());

@@ -1105,8 +1105,10 @@ pub struct PointResult {
     pub settled: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settle_time_s: Option<f64>,
-    /// Cycles: electrode A's fundamental admittance `|I1|/|V1|` (S) and its
-    /// phase (deg, seed 2.98), with B driven as the scenario says.
+    /// Electrode A's fundamental admittance `|I1|/|V1|` (S) and its phase
+    /// (deg, seed 2.98), with B driven as the scenario says: every steady
+    /// point and the transient's cycles (in the summary CSV for the
+    /// resonance protocols).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub admittance_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1508,9 +1510,8 @@ fn steady(
     let cycle = p.chain.is_some();
     let mut result = PointResult {
         reactive_power_var: cycle.then_some(r.reactive_power_var),
-        admittance_s: cycle.then(|| y.admittance_re_s.hypot(y.admittance_im_s)),
-        admittance_phase_deg: cycle
-            .then(|| y.admittance_im_s.atan2(y.admittance_re_s).to_degrees()),
+        admittance_s: Some(y.admittance_re_s.hypot(y.admittance_im_s)),
+        admittance_phase_deg: Some(y.admittance_im_s.atan2(y.admittance_re_s).to_degrees()),
         jumped,
         speed_rpm: Some(r.speed_rpm),
         torque_nm: Some(r.torque_nm),
@@ -1762,7 +1763,10 @@ pub fn summary_csv(study: &Study, rows: &[PointResult]) -> String {
     if cycle {
         s.push_str("reactive_power_var,beating_verdict,beating_depth,growing_harmonics,squeal_source,squeal_hz,squeal_db,window_from_s,window_to_s,");
     }
-    let resonance = study.protocol == Protocol::ResonanceSweep;
+    let resonance = matches!(
+        study.protocol,
+        Protocol::ResonanceSweep | Protocol::Resonance
+    );
     if resonance {
         s.push_str("admittance_s,admittance_phase_deg,");
     }

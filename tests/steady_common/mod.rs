@@ -105,6 +105,18 @@ pub fn sweep_down(
     torque_nm: f64,
     start_hz: f64,
 ) -> (SteadySolver<'_>, OperatingPoint, Branch) {
+    let swept = sweep_down_branch(model, torque_nm, start_hz);
+    assert!(!swept.2.turning_points.is_empty(), "the sweep down folds");
+    swept
+}
+
+/// [`sweep_down`] without requiring a fold (a branch in full contact at
+/// low voltage has none).
+pub fn sweep_down_branch(
+    model: &Model,
+    torque_nm: f64,
+    start_hz: f64,
+) -> (SteadySolver<'_>, OperatingPoint, Branch) {
     let mut solver = SteadySolver::new(model, SteadyOptions::default()).unwrap();
     let mut op = OperatingPoint::from_scenario(&model.scenario);
     op.load = SteadyLoad::Torque { torque_nm };
@@ -122,7 +134,6 @@ pub fn sweep_down(
     let branch = solver
         .continuation(&op, &sweep, Some(&start.unknowns))
         .unwrap();
-    assert!(!branch.turning_points.is_empty(), "the sweep down folds");
     (solver, op, branch)
 }
 

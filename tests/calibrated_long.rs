@@ -10,7 +10,9 @@
 //! and 2, which the third cannot hold, still grows at the operating point
 //! (docs/squeal.md); a speed branch that closes on itself stops at its
 //! start; the transient drops the load only above the steady torque
-//! capacity. About 14 min: ignored by default, run in CI's long step.
+//! capacity; the assembled motor's admittance phase is the free stator's
+//! circle with the motor's losses, and turns around with the voltage as the
+//! seed's Fig. 4.12. About 15 min: ignored by default, run in CI's long step.
 
 mod steady_common;
 
@@ -459,6 +461,61 @@ fn the_transient_drops_the_load_only_above_the_steady_torque_capacity() {
     assert!(dropped < 0.5 * fold_rpm, "{dropped} rpm");
 }
 
+/// The no-load sweep down from 44 kHz of `usr60-operation` at `voltage_v`
+/// (and a layer relaxation time, if given) to its fold, or to 38 kHz in
+/// full contact, where the branch has none.
+fn no_load_admittance(relaxation_time_s: Option<f64>, voltage_v: f64) -> AdmittanceMinimum {
+    let text = include_str!("../scenarios/usr60-operation.toml");
+    let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
+    if relaxation_time_s.is_some() {
+        sc.motor.layer_relaxation_time_s = relaxation_time_s;
+    }
+    sc.excitation.voltage_a_v = voltage_v;
+    sc.excitation.voltage_b_v = voltage_v;
+    let model = Model::build(&sc).unwrap();
+    let (_, _, branch) = sweep_down_branch(&model, 0.0, 44_000.0);
+    let end = branch.turning_points.first().copied();
+    let upper = &branch.points[..=end.unwrap_or(branch.points.len() - 1)];
+    let phase = |i: usize| upper[i].report.current_a.phase_deg;
+    let k = (1..upper.len() - 1)
+        .min_by(|&a, &b| phase(a).total_cmp(&phase(b)))
+        .unwrap();
+    // The parabola through the lowest sample and its neighbours.
+    let (f, p): (Vec<f64>, Vec<f64>) = (k - 1..=k + 1)
+        .map(|i| (upper[i].parameter, phase(i)))
+        .unzip();
+    let d1 = (p[1] - p[0]) / (f[1] - f[0]);
+    let d2 = (p[2] - p[1]) / (f[2] - f[1]);
+    let curvature = (d2 - d1) / (f[2] - f[0]);
+    let vertex_hz = 0.5 * (f[0] + f[1]) - d1 / (2.0 * curvature);
+    let phase_min_deg =
+        p[0] + d1 * (vertex_hz - f[0]) + curvature * (vertex_hz - f[0]) * (vertex_hz - f[1]);
+    let largest_admittance_s = upper
+        .iter()
+        .map(|pt| {
+            pt.report
+                .current_a
+                .admittance_re_s
+                .hypot(pt.report.current_a.admittance_im_s)
+        })
+        .fold(0.0, f64::max);
+    AdmittanceMinimum {
+        phase_min_deg,
+        vertex_hz,
+        largest_admittance_s,
+        report: upper[k].report.clone(),
+    }
+}
+
+struct AdmittanceMinimum {
+    phase_min_deg: f64,
+    vertex_hz: f64,
+    /// The largest `|Y_A|` on the branch (S).
+    largest_admittance_s: f64,
+    /// The state at the lowest sampled phase.
+    report: usm::steady::SteadyReport,
+}
+
 /// The loaded motor's admittance near resonance is the free stator's
 /// Butterworth-Van Dyke circle with the motor's losses in its motional
 /// branch. The piezo's coupling `Theta` (charge per modal displacement) does
@@ -476,7 +533,6 @@ fn the_transient_drops_the_load_only_above_the_steady_torque_capacity() {
 #[test]
 #[ignore]
 fn the_loaded_admittance_phase_is_the_free_stators_circle_with_the_motors_losses() {
-    let text = include_str!("../scenarios/usr60-operation.toml");
     let free = usm::model::admittance::stator_admittance_summary(&calibrated());
     let u_free = ((free.phase_minimum_deg + 90.0) / 2.0).to_radians().tan();
     for (label, relaxation_time_s, voltage_v) in [
@@ -484,31 +540,8 @@ fn the_loaded_admittance_phase_is_the_free_stators_circle_with_the_motors_losses
         ("layer 1e-7 s", Some(1e-7), 170.0),
         ("full contact", None, 100.0),
     ] {
-        let mut sc = Scenario::from_toml_str(text, "usr60-operation").unwrap();
-        sc.motor.layer_relaxation_time_s = relaxation_time_s.or(sc.motor.layer_relaxation_time_s);
-        sc.excitation.voltage_a_v = voltage_v;
-        sc.excitation.voltage_b_v = voltage_v;
-        let model = Model::build(&sc).unwrap();
-        let (_, _, branch) = sweep_down_branch(&model, 0.0, 44_000.0);
-        let end = branch.turning_points.first().copied();
-        let upper = &branch.points[..=end.unwrap_or(branch.points.len() - 1)];
-        let k = (1..upper.len() - 1)
-            .min_by(|&a, &b| {
-                let phase = |i: usize| upper[i].report.current_a.phase_deg;
-                phase(a).total_cmp(&phase(b))
-            })
-            .unwrap();
-        // The parabola through the lowest sample and its neighbours.
-        let (f, p): (Vec<f64>, Vec<f64>) = (k - 1..=k + 1)
-            .map(|i| (upper[i].parameter, upper[i].report.current_a.phase_deg))
-            .unzip();
-        let d1 = (p[1] - p[0]) / (f[1] - f[0]);
-        let d2 = (p[2] - p[1]) / (f[2] - f[1]);
-        let curvature = (d2 - d1) / (f[2] - f[0]);
-        let vertex_hz = 0.5 * (f[0] + f[1]) - d1 / (2.0 * curvature);
-        let phase_min =
-            p[1] + d1 * (vertex_hz - f[1]) + curvature * (vertex_hz - f[0]) * (vertex_hz - f[1]);
-        let r = &upper[k].report;
+        let m = no_load_admittance(relaxation_time_s, voltage_v);
+        let (phase_min, vertex_hz, r) = (m.phase_min_deg, m.vertex_hz, &m.report);
         assert!(r.output_power_w.abs() < 1e-6 * r.active_power_w, "no load");
         let stator_share = r.stator_damping_loss_w / r.active_power_w;
         let u = u_free * (vertex_hz / free.resonance_hz) / stator_share;
@@ -527,4 +560,37 @@ fn the_loaded_admittance_phase_is_the_free_stators_circle_with_the_motors_losses
             "{label}: {phase_min:.2} against {predicted:.2} deg"
         );
     }
+}
+
+/// The seed's Fig. 4.12 (150 N, rising voltage): "for driving voltages up
+/// to 75 V, the magnitude of the electric admittance decreases while the
+/// phase drop slightly shrinks ... At somewhat higher voltages there is a
+/// turn around, the magnitude of the admittance increases and the phase
+/// drop tends to be stronger too. Following even higher driving voltages
+/// result in a jump". The model's motor does the same: from 50 to 100 V in
+/// full contact the largest |Y_A| falls and the phase minimum rises; at
+/// 170 V the wave lifts the rotor off part of the wavelength, the resonance
+/// has jumped down by more than 2 kHz, |Y_A| is larger than at 50 V and the
+/// phase minimum is more than 30 deg lower than at 100 V. (The seed's
+/// figure is a standing wave; the model's steady state travels: in full
+/// contact a linear, symmetric motor gives electrode A the same admittance
+/// under both.)
+#[test]
+#[ignore]
+fn the_motor_admittance_turns_around_where_the_wave_lifts_the_rotor() {
+    let [low, mid, high] = [50.0, 100.0, 170.0].map(|v| no_load_admittance(None, v));
+    for (v, m) in [(50, &low), (100, &mid), (170, &high)] {
+        println!(
+            "{v} V: largest |Y_A| {:.4e} S, phase minimum {:.2} deg at {:.0} Hz, contact {:.3}",
+            m.largest_admittance_s, m.phase_min_deg, m.vertex_hz, m.report.contact_fraction
+        );
+    }
+    assert!(low.report.contact_fraction > 1.0 - 1e-12);
+    assert!(mid.report.contact_fraction > 1.0 - 1e-12);
+    assert!(high.report.contact_fraction < 0.5);
+    assert!(mid.largest_admittance_s < low.largest_admittance_s);
+    assert!(mid.phase_min_deg > low.phase_min_deg);
+    assert!(high.largest_admittance_s > low.largest_admittance_s);
+    assert!(high.phase_min_deg < mid.phase_min_deg - 30.0);
+    assert!(high.vertex_hz < mid.vertex_hz - 2000.0);
 }

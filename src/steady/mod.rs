@@ -778,6 +778,12 @@ impl<'m> SteadySolver<'m> {
         ev.scale.resize(nu, 0.0);
         let pz = &m.piezo;
         let ns = self.stator_coords.len();
+        // The force equations' scale is the sum of their terms' sizes. With a
+        // small wave in full contact every term is tiny while the contact
+        // forces keep their round-off (measured at 37 nm, 50 V: 2.4e-16 N
+        // against a scale of 2.3e-7 N, where Newton stalls at 1e-9), so a
+        // millionth of the static normal force bounds the scale from below.
+        let force_floor_n = 1e-6 * self.static_normal_n.abs();
         for (side, coords, offset) in [(0, &self.stator_coords, 0), (1, &self.rotor_coords, ns)] {
             let (mats, q, qd, qdd) = if side == 0 {
                 (&m.stator_matrices, &self.qs, &self.qsd, &self.qsdd)
@@ -829,7 +835,7 @@ impl<'m> SteadySolver<'m> {
                     s_ext += fr.preload_force_n.abs();
                 }
                 ev.r[offset + k] = inertia + damping + stiffness - external;
-                ev.scale[offset + k] = s_in + s_d + s_k + s_ext;
+                ev.scale[offset + k] = (s_in + s_d + s_k + s_ext).max(force_floor_n);
             }
         }
         // A (cos, sin) pair shares its scale: the equations rotate into each other.
@@ -848,7 +854,8 @@ impl<'m> SteadySolver<'m> {
                 let fc = self.trial.rotor_rigid_force();
                 let t = self.trial.tangential_resultant();
                 ev.r[last] = fc + f_load;
-                ev.scale[last] = fc.abs() + f_load.abs() + t.abs() + (fc - t).abs();
+                ev.scale[last] =
+                    (fc.abs() + f_load.abs() + t.abs() + (fc - t).abs()).max(force_floor_n);
             }
             (None, Some(c)) => {
                 ev.r[last] = c_dot - c;
@@ -1139,8 +1146,10 @@ impl<'m> SteadySolver<'m> {
             it += 1;
             if std::env::var_os("USM_STEADY_DEBUG").is_some() {
                 eprintln!(
-                    "newton {it}: {norm:.3e} at {} amp {:.4e} rot0 {:.4e} st0 {:.4e}",
+                    "newton {it}: {norm:.3e} at {} (residual {:.3e}, scale {:.3e}) amp {:.4e} rot0 {:.4e} st0 {:.4e}",
                     self.equation_name(at),
+                    ev.r[at],
+                    ev.scale[at],
                     x[1].hypot(x[2]),
                     x[self.stator_coords.len()],
                     x[0]

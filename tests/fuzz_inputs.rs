@@ -3,7 +3,8 @@
 //! arrays, unknown keys, schedules out of order) and corrupted MCAP bytes:
 //! no panic, no hang, and every rejection is one line. The default run uses
 //! proptest's case count (64 for the MCAP files); CI's long step sets
-//! PROPTEST_CASES=100000 and USM_FUZZ_MCAP_CASES=20000.
+//! PROPTEST_CASES=100000 and USM_FUZZ_MCAP_CASES=20000, with a fixed
+//! PROPTEST_RNG_SEED so that it is deterministic (other seeds by hand).
 
 use proptest::prelude::*;
 use toml::Value;

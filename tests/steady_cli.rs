@@ -122,7 +122,25 @@ fn reference_points_are_checked_and_drawn() {
     // Drawn on the speed plot (its legend names the file), not on the amplitude one.
     let speed = std::fs::read_to_string(plots.join("resonance-speed.svg")).unwrap();
     let amplitude = std::fs::read_to_string(plots.join("resonance-amplitude.svg")).unwrap();
+    let phase = std::fs::read_to_string(plots.join("resonance-phase.svg")).unwrap();
     assert!(speed.contains("measured") && !amplitude.contains("measured"));
+    assert!(!phase.contains("measured"));
+    // A phase reference lands on the admittance phase plot only.
+    let measured_phase = dir.join("measured-phase.csv");
+    std::fs::write(
+        &measured_phase,
+        "frequency_hz,admittance_phase_deg
+40950,20
+",
+    )
+    .unwrap();
+    let mut args = sweep.to_vec();
+    args.extend(["--plot", p, "--reference", measured_phase.to_str().unwrap()]);
+    let (code, err) = usm(&args);
+    assert_eq!(code, 0, "{err}");
+    let phase = std::fs::read_to_string(plots.join("resonance-phase.svg")).unwrap();
+    let speed = std::fs::read_to_string(plots.join("resonance-speed.svg")).unwrap();
+    assert!(phase.contains("measured-phase") && !speed.contains("measured-phase"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

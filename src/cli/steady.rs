@@ -49,7 +49,8 @@ pub(super) struct SteadyArgs {
     #[arg(long)]
     plot: Option<PathBuf>,
     /// Reference points drawn on the matching plot (CSV: a header naming two
-    /// of frequency_hz, speed_rpm, torque_nm, amplitude_um, then x,y rows;
+    /// of frequency_hz, speed_rpm, torque_nm, amplitude_um,
+    /// admittance_phase_deg, then x,y rows;
     /// `#` lines are comments), e.g. measured curves to compare with.
     #[arg(long, value_name = "CSV", requires = "plot")]
     reference: Vec<PathBuf>,
@@ -723,14 +724,16 @@ enum Quantity {
     SpeedRpm,
     TorqueNm,
     AmplitudeUm,
+    AdmittancePhaseDeg,
 }
 
 impl Quantity {
-    const ALL: [(&'static str, Quantity); 4] = [
+    const ALL: [(&'static str, Quantity); 5] = [
         ("frequency_hz", Quantity::FrequencyHz),
         ("speed_rpm", Quantity::SpeedRpm),
         ("torque_nm", Quantity::TorqueNm),
         ("amplitude_um", Quantity::AmplitudeUm),
+        ("admittance_phase_deg", Quantity::AdmittancePhaseDeg),
     ];
 
     /// Factor from the file's unit to the plot's (frequency is drawn in kHz).
@@ -816,7 +819,8 @@ impl Reference {
 }
 
 /// Plots of a branch: the characteristic (torque over speed) or the resonance
-/// curve (amplitude and speed over frequency), turning points marked, the
+/// curve (amplitude, speed and electrode A's admittance phase over
+/// frequency), turning points marked, the
 /// stability verdicts when computed, and reference points on the plots
 /// whose axes they name.
 fn plot_branch(
@@ -872,6 +876,16 @@ fn plot_branch(
                     .map(|p| (p.parameter * 1e-3, p.report.speed_rpm))
                     .collect(),
                 (Quantity::FrequencyHz, Quantity::SpeedRpm),
+            ),
+            (
+                "resonance-phase",
+                "Resonance curve: admittance phase of electrode A",
+                "frequency [kHz]",
+                "phase of I_A / V_A [deg]",
+                pts.iter()
+                    .map(|p| (p.parameter * 1e-3, p.report.current_a.phase_deg))
+                    .collect(),
+                (Quantity::FrequencyHz, Quantity::AdmittancePhaseDeg),
             ),
         ],
     };

@@ -113,33 +113,25 @@ fn reference_points_are_checked_and_drawn() {
     let (code, err) = usm(&args);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("line 2") && err.contains("`abc`"), "{err}");
-    let good = dir.join("measured.csv");
-    std::fs::write(&good, "frequency_hz,speed_rpm\n40950,150\n").unwrap();
-    let mut args = sweep.to_vec();
-    args.extend(["--plot", p, "--reference", good.to_str().unwrap()]);
-    let (code, err) = usm(&args);
-    assert_eq!(code, 0, "{err}");
-    // Drawn on the speed plot (its legend names the file), not on the amplitude one.
-    let speed = std::fs::read_to_string(plots.join("resonance-speed.svg")).unwrap();
-    let amplitude = std::fs::read_to_string(plots.join("resonance-amplitude.svg")).unwrap();
-    let phase = std::fs::read_to_string(plots.join("resonance-phase.svg")).unwrap();
+    // Each reference file drawn, and the three plots read back.
+    let drawn = |name: &str, body: &str| -> [String; 3] {
+        let file = dir.join(name);
+        std::fs::write(&file, body).unwrap();
+        let mut args = sweep.to_vec();
+        args.extend(["--plot", p, "--reference", file.to_str().unwrap()]);
+        let (code, err) = usm(&args);
+        assert_eq!(code, 0, "{err}");
+        ["speed", "amplitude", "phase"]
+            .map(|k| std::fs::read_to_string(plots.join(format!("resonance-{k}.svg"))).unwrap())
+    };
+    // Drawn on the plot whose axes it names (its legend names the file).
+    let [speed, amplitude, phase] = drawn("measured.csv", "frequency_hz,speed_rpm\n40950,150\n");
     assert!(speed.contains("measured") && !amplitude.contains("measured"));
     assert!(!phase.contains("measured"));
-    // A phase reference lands on the admittance phase plot only.
-    let measured_phase = dir.join("measured-phase.csv");
-    std::fs::write(
-        &measured_phase,
-        "frequency_hz,admittance_phase_deg
-40950,20
-",
-    )
-    .unwrap();
-    let mut args = sweep.to_vec();
-    args.extend(["--plot", p, "--reference", measured_phase.to_str().unwrap()]);
-    let (code, err) = usm(&args);
-    assert_eq!(code, 0, "{err}");
-    let phase = std::fs::read_to_string(plots.join("resonance-phase.svg")).unwrap();
-    let speed = std::fs::read_to_string(plots.join("resonance-speed.svg")).unwrap();
+    let [speed, _, phase] = drawn(
+        "measured-phase.csv",
+        "frequency_hz,admittance_phase_deg\n40950,20\n",
+    );
     assert!(phase.contains("measured-phase") && !speed.contains("measured-phase"));
     let _ = std::fs::remove_dir_all(&dir);
 }

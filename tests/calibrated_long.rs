@@ -12,7 +12,8 @@
 //! start; the transient drops the load only above the steady torque
 //! capacity; the assembled motor's admittance phase is the free stator's
 //! circle with the motor's losses, and turns around with the voltage as the
-//! seed's Fig. 4.12. About 15 min: ignored by default, run in CI's long step.
+//! seed's Fig. 4.12; below the speed branch's turning point the rig only
+//! brakes. About 15 min: ignored by default, run in CI's long step.
 
 mod steady_common;
 
@@ -593,4 +594,111 @@ fn the_motor_admittance_turns_around_where_the_wave_lifts_the_rotor() {
     assert!(high.largest_admittance_s > low.largest_admittance_s);
     assert!(high.phase_min_deg < mid.phase_min_deg - 30.0);
     assert!(high.vertex_hz < mid.vertex_hz - 2000.0);
+}
+
+/// The seed measured its speed-torque curves under the test bed's speed
+/// controller down to stall, squealing at or beyond the largest torque
+/// (Table 4.2). On the calibrated rig at 40.8 kHz the operation branch turns
+/// at `n_tp` (88.9 rpm, docs/squeal.md "The speed per micron"): below it,
+/// at 0.5, 0.2 and 0.05 `n_tp`, the state a sweep down reaches is full contact with
+/// the wave clamped below half the turning point's amplitude, and its shear
+/// brakes the rotor (a negative load torque: the rig drives it), within the
+/// full-slip bound `mu F r`. So the model has no torque-delivering state
+/// there. The sign is the finding; the bound is Coulomb's law.
+#[test]
+#[ignore]
+fn below_the_turning_point_the_rig_only_brakes() {
+    use usm::steady::SteadyLoad;
+    let model = calibrated();
+    let (mut solver, mut op, b) = speed_branch_from_no_load(&model, 40, 1);
+    let tp = &b.points[b.turning_points[0]].report;
+    let (p, _) = model.scenario.motor_parameters().unwrap();
+    let bound_nm =
+        model.scenario.friction.mu0 * model.scenario.preload.force_n * p.contact_radius_m;
+    println!(
+        "turning point {:.3} rpm, {:.4} um; full-slip bound {bound_nm:.4} N m",
+        tp.speed_rpm,
+        tp.operating_amplitude_m * 1e6
+    );
+    for share in [0.5, 0.2, 0.05] {
+        let speed_rpm = share * tp.speed_rpm;
+        op.load = SteadyLoad::Speed { speed_rpm };
+        // As `usm steady --speed-rpm`: swept down from 5 kHz above.
+        let r = solver.solve_swept_down(&op, 5000.0).unwrap().report;
+        println!(
+            "{speed_rpm:.2} rpm: {:.5} N m, {:.4} um, contact {:.6}, braking share {:.4}",
+            r.torque_nm,
+            r.operating_amplitude_m * 1e6,
+            r.contact_fraction,
+            r.braking_stress_share
+        );
+        assert!(
+            r.contact_fraction > 1.0 - 1e-12,
+            "{speed_rpm} rpm: {}",
+            r.contact_fraction
+        );
+        assert!(r.operating_amplitude_m < 0.5 * tp.operating_amplitude_m);
+        assert!(
+            r.torque_nm < 0.0 && -r.torque_nm < bound_nm,
+            "{speed_rpm} rpm: {} N m",
+            r.torque_nm
+        );
+        assert!(
+            r.power_balance_residual_w.abs() < 1e-9 * r.active_power_w.abs().max(1e-3),
+            "balance {:e} W",
+            r.power_balance_residual_w
+        );
+    }
+}
+
+/// `usm run`'s default (`scenarios/usr60-rig-startup.toml`, what a newcomer
+/// runs first): the calibrated rig from rest, swept down to 40.8 kHz in
+/// 4 ms, no load. Over its last 2 ms the rotor turns at the steady engine's
+/// no-load speed at 40.8 kHz (reached by a sweep down) to 2 %, the
+/// transient's first-order layer error at 64 points per wavelength
+/// (measured 0.03 %), the 1 ms means agree to 1 %, and the speed,
+/// amplitude and spectrum say settled, nothing growing, no squeal.
+#[test]
+#[ignore]
+fn the_default_start_up_settles_at_the_steady_no_load_speed() {
+    use usm::steady::{OperatingPoint, SteadyLoad};
+    let sc = Scenario::default_run();
+    assert_eq!(sc.name.as_deref(), Some("usr60-rig-startup"));
+    let model = Model::build(&sc).unwrap();
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut op = OperatingPoint::from_scenario(&sc);
+    assert_eq!(op.frequency_hz, 40_800.0);
+    op.load = SteadyLoad::Torque { torque_nm: 0.0 };
+    let steady = solver.solve_swept_down(&op, 5000.0).unwrap().report;
+    let path = run_to_file(&model, RunOptions::from_model(&model), "default-startup");
+    let end = sc.simulation.duration_s;
+    let last = window(&path, end - 2e-3, end);
+    let halves = [
+        window(&path, end - 2e-3, end - 1e-3).mean_speed_rpm,
+        window(&path, end - 1e-3, end).mean_speed_rpm,
+    ];
+    let _ = std::fs::remove_file(&path);
+    println!(
+        "last 2 ms: {:.3} rpm (1 ms means {halves:.3?}); steady {:.3} rpm, {:.4} um",
+        last.mean_speed_rpm,
+        steady.speed_rpm,
+        steady.operating_amplitude_m * 1e6
+    );
+    assert!((last.mean_speed_rpm - steady.speed_rpm).abs() < 0.02 * steady.speed_rpm);
+    assert!((halves[0] - halves[1]).abs() < 0.01 * steady.speed_rpm);
+    for quantity in ["speed", "operating amplitude"] {
+        let s = last
+            .settling
+            .iter()
+            .find(|s| s.quantity == quantity)
+            .unwrap();
+        assert!(s.settled, "{s:?}");
+    }
+    let growing: Vec<_> = last
+        .harmonics
+        .iter()
+        .filter(|h| h.grows && !h.driven)
+        .collect();
+    assert!(growing.is_empty(), "{growing:?}");
+    assert!(last.squeal.is_empty(), "{:?}", last.squeal);
 }

@@ -99,3 +99,56 @@ fn the_stuck_resonance_rises_with_the_preload_towards_the_bulk_value() {
     let f250 = stuck_operating_hz(250.0, None);
     assert!(f250 > 42.0e3 && f250 < 44.0e3, "250 N: {f250} Hz");
 }
+
+/// `scenarios/study-tangential-family.toml` pairs each lumped tangential
+/// stiffness with the roughness that keeps the stuck full-contact resonance
+/// at the rig calibration's (the preset's 2.5e11 N/m^3 with 0.3016 um, the
+/// measured 43 kHz): the family varies the tangential compliance, not the
+/// calibration. Roughnesses are given to four figures: half a unit of the
+/// fourth moves the mode by at most 0.8 Hz here, so 1 Hz.
+#[test]
+fn the_tangential_family_keeps_the_stuck_resonance() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/study-tangential-family.toml"
+    ))
+    .unwrap();
+    let study: toml::Table = text.parse().unwrap();
+    let sweeps = study["sweep"].as_array().unwrap();
+    let values = |name: &str| -> Vec<f64> {
+        let s = sweeps
+            .iter()
+            .find(|s| s["parameter"].as_str() == Some(name))
+            .unwrap();
+        s["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_float().unwrap())
+            .collect()
+    };
+    let (shear, rough) = (
+        values("layer_shear_stiffness_n_m3"),
+        values("interface_roughness_m"),
+    );
+    assert_eq!(shear.len(), rough.len());
+    let stuck = |shear_n_m3: f64, roughness_m: f64| {
+        let mut sc = preset_at(150.0, Some(roughness_m));
+        sc.overrides.layer_shear_stiffness_n_m3 = Some(shear_n_m3);
+        let model = Model::build(&sc).unwrap();
+        let tables = modes::mode_tables(&model).unwrap();
+        tables.stuck_lower[model.geometry.n_waves].frequency_hz
+    };
+    let preset = stuck_operating_hz(150.0, None);
+    assert!(shear.contains(&2.5e11) && rough.contains(&3.016e-7));
+    for (&k, &s) in shear.iter().zip(&rough) {
+        let f = stuck(k, s);
+        eprintln!("{k:e} N/m^3, {s:e} m: stuck operating mode {f:.2} Hz (preset {preset:.2})");
+        assert!(
+            (f - preset).abs() < 1.0,
+            "{k:e}, {s:e}: {f} Hz vs {preset} Hz"
+        );
+    }
+    // Without its roughness the softest tangential layer is another motor.
+    assert!((stuck(shear[0], rough[2]) - preset).abs() > 100.0);
+}

@@ -37,10 +37,20 @@ fn mean_speed(samples: &[(f64, f64)], t0: f64, t1: f64) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
+/// The 400 V start-up on the smooth interface these tests were written on
+/// (`usm run`'s default until session 14).
+fn startup_400v() -> Scenario {
+    Scenario::from_toml_str(
+        include_str!("../scenarios/usr60-startup.toml"),
+        "usr60-startup",
+    )
+    .unwrap()
+}
+
 #[test]
 #[ignore]
 fn start_up_turns_and_standing_wave_does_not() {
-    let startup = Scenario::default_run();
+    let startup = startup_400v();
     let duration = 2.0e-3;
     let running = run(&startup, "startup", duration);
     let mut standing = startup.clone();
@@ -178,7 +188,7 @@ fn min_indicator(sys: &usm::sim::MotorSystem, y: &[f64]) -> f64 {
 #[ignore]
 fn topology_change_is_located_where_the_contact_opens() {
     use usm::integrate::Integrator;
-    let sc = Scenario::default_run();
+    let sc = startup_400v();
     let model = Model::build(&sc).unwrap();
     let (exc, load) = usm::sim::system::drive_from_scenario(&sc);
     let mut sys = usm::sim::MotorSystem::new(&model, exc, load, 96).unwrap();

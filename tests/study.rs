@@ -467,6 +467,22 @@ fn bad_study_inputs_name_the_field() {
             "engine = \"transient\"\n[[sweep]]\nparameter = \"layer_relaxation_time_s\"\nvalues = [-4e-7]\n".into(),
             "point 0 (layer_relaxation_time_s = -0.0000004): motor.layer_relaxation_time_s = -0.0000004: must be a finite number >= 0",
         ),
+        (
+            "engine = \"steady\"\n[[sweep]]\nparameter = \"torque_nm\"\npaired = true\nvalues = [0.1]\n".into(),
+            "sweep[0].paired = true: must be false on the first sweep",
+        ),
+        (
+            format!("engine = \"steady\"\n{sweep}[[sweep]]\nparameter = \"layer_shear_stiffness_n_m3\"\npaired = true\nvalues = [1e11, 2e11]\n"),
+            "sweep[1].paired = true: must be a sweep with as many values as the one before it (voltage_v: 1 values; layer_shear_stiffness_n_m3: 2)",
+        ),
+        (
+            "engine = \"transient\"\nprotocol = \"resonance_sweep\"\n[[sweep]]\nparameter = \"frequency_hz\"\nvalues = [42000.0, 41000.0]\n[[sweep]]\nparameter = \"voltage_v\"\npaired = true\nvalues = [100.0, 200.0]\n".into(),
+            "sweep[1].paired = true: must be false where frequency_hz, the cycle's parameter, is one of the pair",
+        ),
+        (
+            "engine = \"transient\"\n[[sweep]]\nparameter = \"layer_shear_stiffness_n_m3\"\nvalues = [0.0]\n".into(),
+            "point 0 (layer_shear_stiffness_n_m3 = 0)",
+        ),
     ];
     for (k, (body, needle)) in cases.iter().enumerate() {
         let file = study(&dir, &format!("bad{k}.toml"), body);
@@ -1013,5 +1029,66 @@ fn a_second_study_into_the_same_folder_is_refused_while_one_runs() {
     assert_eq!(code, 0, "{again}{err}");
     assert_eq!(again.matches(" cached: ").count(), 2, "{again}");
     assert!(!lock.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A sweep paired with the one before it (`paired = true`) shares its axis:
+/// two pairs are two points, not the four of the grid, each carrying both
+/// values into its scenario; crossed with a third sweep the pairs repeat
+/// for each of its values, the first axis outermost.
+#[test]
+fn a_paired_sweep_takes_its_values_together() {
+    let dir = tmp("paired");
+    let pairs = "[[sweep]]\nparameter = \"layer_shear_stiffness_n_m3\"\nvalues = [2.5e11, 3e11]\n[[sweep]]\nparameter = \"interface_roughness_m\"\npaired = true\nvalues = [3.016e-7, 3.905e-7]\n";
+    let file = study(
+        &dir,
+        "paired.toml",
+        &format!("engine = \"transient\"\n[set]\nduration_s = 1e-4\n{pairs}"),
+    );
+    let out = dir.join("paired");
+    let (code, stdout, err) = study_timed("2 pairs, 0.1 ms each", &file, "2", &out);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let s = summary(&out);
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2, "{s}");
+    for (p, (k, r)) in points.iter().zip([(2.5e11, 3.016e-7), (3e11, 3.905e-7)]) {
+        assert_eq!(
+            p["inputs"],
+            serde_json::json!([
+                ["layer_shear_stiffness_n_m3", k],
+                ["interface_roughness_m", r]
+            ])
+        );
+        let key = p["key"].as_str().unwrap();
+        let toml = std::fs::read_to_string(out.join("points").join(format!("{key}.toml"))).unwrap();
+        let sc: toml::Table = toml.parse().unwrap();
+        assert_eq!(
+            sc["overrides"]["layer_shear_stiffness_n_m3"].as_float(),
+            Some(k),
+            "{toml}"
+        );
+        assert_eq!(
+            sc["motor"]["interface_roughness_m"].as_float(),
+            Some(r),
+            "{toml}"
+        );
+    }
+    // Crossed with the voltage: 2 x 2 points, the pair outermost.
+    let crossed = study(
+        &dir,
+        "crossed.toml",
+        &format!("engine = \"transient\"\n[set]\nduration_s = 1e-4\n{pairs}[[sweep]]\nparameter = \"voltage_v\"\nvalues = [300.0, 400.0]\n"),
+    );
+    let (code, stdout, err) = usm(&[
+        "study",
+        &crossed,
+        "--out",
+        dir.join("crossed").to_str().unwrap(),
+        "--slurm",
+        dir.join("sl").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let script = std::fs::read_to_string(dir.join("sl").join("study.sbatch")).unwrap();
+    assert!(script.contains("--array=0-3"), "{script}");
     let _ = std::fs::remove_dir_all(&dir);
 }

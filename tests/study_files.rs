@@ -1,7 +1,8 @@
 //! Every shipped study file (`scenarios/study-*.toml`) resolves from a clean
 //! clone: its base is found, every point validates, the grid has the
-//! product of the sweeps' lengths (a cycle 2n - 1 points per chain: down,
-//! then up without repeating the lowest) and every point has its own key.
+//! product of the sweeps' lengths, a paired sweep sharing its axis (a
+//! cycle 2n - 1 points per chain: down, then up without repeating the
+//! lowest) and every point has its own key.
 
 use usm::study::Study;
 
@@ -21,7 +22,13 @@ fn shipped_study_files_resolve() {
     assert!(files.len() >= 12, "{files:?}");
     for f in &files {
         let s = Study::from_file(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-        let n: usize = s.sweeps.iter().map(|w| w.values.len()).product();
+        // A paired sweep shares the axis of the one before it.
+        let n: usize = s
+            .sweeps
+            .iter()
+            .filter(|w| !w.paired)
+            .map(|w| w.values.len())
+            .product();
         // A cycle: one chain per combination of the other sweeps, each
         // 2m - 1 points for the m values of the cycle's sweep.
         let expected = match s.protocol.cycle_parameter() {

@@ -35,7 +35,7 @@ enum Command {
     },
     /// Integrate the motor in time and write an MCAP file (opens in Foxglove).
     Run {
-        /// Scenario file (default: the built-in USR60 start-up, scenarios/usr60-startup.toml).
+        /// Scenario file (default: the built-in start-up of the calibrated rig, scenarios/usr60-rig-startup.toml).
         scenario: Option<PathBuf>,
         /// Output file (default: the scenario's output.path).
         #[arg(short, long)]

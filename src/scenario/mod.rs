@@ -541,12 +541,12 @@ impl Scenario {
         }
     }
 
-    /// The scenario `usm run` uses without a file: the USR60 start-up
-    /// (`scenarios/usr60-startup.toml`, built in).
+    /// The scenario `usm run` uses without a file: the calibrated rig's
+    /// start-up (`scenarios/usr60-rig-startup.toml`, built in).
     pub fn default_run() -> Self {
         Self::from_toml_str(
-            include_str!("../../scenarios/usr60-startup.toml"),
-            "built-in usr60-startup",
+            include_str!("../../scenarios/usr60-rig-startup.toml"),
+            "built-in usr60-rig-startup",
         )
         .expect("built-in scenario is valid")
     }

@@ -26,6 +26,10 @@ pub const BUILT_IN: &[(&str, &str)] = &[
         include_str!("../../scenarios/usr60-startup.toml"),
     ),
     (
+        "usr60-rig-startup",
+        include_str!("../../scenarios/usr60-rig-startup.toml"),
+    ),
+    (
         "usr60-dragging",
         include_str!("../../scenarios/usr60-dragging.toml"),
     ),
@@ -58,6 +62,7 @@ pub const PARAMETERS: &[&str] = &[
     "friction_law",
     "interface_roughness_m",
     "layer_relaxation_time_s",
+    "layer_shear_stiffness_n_m3",
     "duration_s",
 ];
 
@@ -189,6 +194,11 @@ struct SweepSpec {
     from: Option<f64>,
     to: Option<f64>,
     points: Option<i64>,
+    /// Paired with the sweep before it: as many values, the i-th of each
+    /// taken together (one axis of the grid, e.g. a family that keeps a
+    /// calibration: each tangential stiffness with its own roughness).
+    #[serde(default)]
+    paired: bool,
 }
 
 /// A study file as read.
@@ -229,6 +239,9 @@ fn default_protocol() -> Protocol {
 pub struct Sweep {
     pub parameter: String,
     pub values: Vec<InputValue>,
+    /// Paired with the sweep before it (`paired = true`): one axis.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub paired: bool,
 }
 
 /// One point of the grid: its inputs and its resolved scenario.
@@ -312,6 +325,24 @@ fn grid_picks(lengths: &[usize]) -> Vec<Vec<usize>> {
             }
             picks
         })
+        .collect()
+}
+
+/// Every grid point of `sweeps` as one value index per sweep: a sweep paired
+/// with the one before it shares its axis (the same index), the others
+/// combine, the first axis outermost.
+fn sweep_picks(sweeps: &[&Sweep]) -> Vec<Vec<usize>> {
+    let mut axis_of = Vec::with_capacity(sweeps.len());
+    let mut lengths: Vec<usize> = Vec::new();
+    for s in sweeps {
+        if !s.paired || lengths.is_empty() {
+            lengths.push(s.values.len());
+        }
+        axis_of.push(lengths.len() - 1);
+    }
+    grid_picks(&lengths)
+        .into_iter()
+        .map(|axes| axis_of.iter().map(|&a| axes[a]).collect())
         .collect()
 }
 
@@ -436,6 +467,7 @@ pub fn apply(sc: &mut Scenario, parameter: &str, value: &InputValue) -> Result<(
         // Validated with the other motor parameters when the point's model is built.
         "interface_roughness_m" => sc.motor.interface_roughness_m = Some(v),
         "layer_relaxation_time_s" => sc.motor.layer_relaxation_time_s = Some(v),
+        "layer_shear_stiffness_n_m3" => sc.overrides.layer_shear_stiffness_n_m3 = Some(v),
         other => {
             return Err(format!(
                 "\"{other}\": must be one of {}",
@@ -835,9 +867,41 @@ impl Study {
                     ),
                 ));
             }
+            let values = sweep_values(k, s).map_err(|e| err(origin, e))?;
+            if s.paired {
+                let refused = |allowed: &str| {
+                    err(
+                        origin,
+                        ScenarioError::field(&format!("sweep[{k}].paired"), "true", allowed),
+                    )
+                };
+                let Some(before) = sweeps.last() else {
+                    return Err(refused(
+                        "false on the first sweep (a sweep pairs with the one before it)",
+                    ));
+                };
+                let before: &Sweep = before;
+                if before.values.len() != values.len() {
+                    return Err(refused(&format!(
+                        "a sweep with as many values as the one before it ({}: {} values; {}: {})",
+                        before.parameter,
+                        before.values.len(),
+                        s.parameter,
+                        values.len()
+                    )));
+                }
+                if let Some(c) = spec.protocol.cycle_parameter() {
+                    if before.parameter == c || s.parameter == c {
+                        return Err(refused(&format!(
+                            "false where {c}, the cycle's parameter, is one of the pair"
+                        )));
+                    }
+                }
+            }
             sweeps.push(Sweep {
                 parameter: s.parameter.clone(),
-                values: sweep_values(k, s).map_err(|e| err(origin, e))?,
+                values,
+                paired: s.paired,
             });
         }
         let swept = |p: &str| sweeps.iter().any(|s| s.parameter == p);
@@ -898,10 +962,9 @@ impl Study {
                 .expect("checked by cycle_times");
             let families: Vec<&Sweep> =
                 sweeps.iter().filter(|s| s.parameter != parameter).collect();
-            let lengths: Vec<usize> = families.iter().map(|s| s.values.len()).collect();
             let mut points: Vec<StudyPoint> = Vec::new();
             let mut chains = Vec::new();
-            for (chain, picks) in grid_picks(&lengths).into_iter().enumerate() {
+            for (chain, picks) in sweep_picks(&families).into_iter().enumerate() {
                 let mut sc = fixed.clone();
                 let mut family = Vec::new();
                 for (s, &i) in families.iter().zip(&picks) {
@@ -960,9 +1023,10 @@ impl Study {
             });
         }
         // The grid: the first sweep outermost.
-        let lengths: Vec<usize> = sweeps.iter().map(|s| s.values.len()).collect();
-        let mut points = Vec::with_capacity(lengths.iter().product());
-        for (index, picks) in grid_picks(&lengths).into_iter().enumerate() {
+        let all: Vec<&Sweep> = sweeps.iter().collect();
+        let grid = sweep_picks(&all);
+        let mut points = Vec::with_capacity(grid.len());
+        for (index, picks) in grid.into_iter().enumerate() {
             let mut sc = fixed.clone();
             let mut inputs = Vec::new();
             for (d, s) in sweeps.iter().enumerate() {
@@ -2181,5 +2245,34 @@ mod tests {
             ]
         );
         assert_eq!(grid_picks(&[]), vec![Vec::<usize>::new()]);
+    }
+
+    #[test]
+    fn a_paired_sweep_shares_the_axis_of_the_one_before_it() {
+        let sweep = |parameter: &str, n: usize, paired: bool| Sweep {
+            parameter: parameter.into(),
+            values: (0..n).map(|i| InputValue::Number(i as f64)).collect(),
+            paired,
+        };
+        let (f, k, r) = (
+            sweep("frequency_hz", 3, false),
+            sweep("layer_shear_stiffness_n_m3", 2, false),
+            sweep("interface_roughness_m", 2, true),
+        );
+        assert_eq!(
+            sweep_picks(&[&k, &r, &f]),
+            vec![
+                vec![0, 0, 0],
+                vec![0, 0, 1],
+                vec![0, 0, 2],
+                vec![1, 1, 0],
+                vec![1, 1, 1],
+                vec![1, 1, 2]
+            ]
+        );
+        assert_eq!(sweep_picks(&[&f, &k, &r]).len(), 6);
+        // Unpaired, the same sweeps form the full grid.
+        let r = sweep("interface_roughness_m", 2, false);
+        assert_eq!(sweep_picks(&[&k, &r, &f]).len(), 12);
     }
 }

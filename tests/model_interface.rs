@@ -37,8 +37,13 @@ fn bulk(model: &Model) -> f64 {
 /// bulk shear modulus over h_c the stuck block would stand for a layer
 /// bonded without tooth or surface compliance.
 fn stuck_operating_hz(force_n: f64, roughness_m: Option<f64>) -> f64 {
+    stuck_operating_hz_sheared(force_n, roughness_m, 2.5e11)
+}
+
+/// [`stuck_operating_hz`] with another lumped tangential stiffness.
+fn stuck_operating_hz_sheared(force_n: f64, roughness_m: Option<f64>, shear_n_m3: f64) -> f64 {
     let mut sc = preset_at(force_n, roughness_m);
-    sc.overrides.layer_shear_stiffness_n_m3 = Some(2.5e11);
+    sc.overrides.layer_shear_stiffness_n_m3 = Some(shear_n_m3);
     let model = Model::build(&sc).unwrap();
     let tables = modes::mode_tables(&model).unwrap();
     tables.stuck_lower[model.geometry.n_waves].frequency_hz
@@ -133,11 +138,7 @@ fn the_tangential_family_keeps_the_stuck_resonance() {
     );
     assert_eq!(shear.len(), rough.len());
     let stuck = |shear_n_m3: f64, roughness_m: f64| {
-        let mut sc = preset_at(150.0, Some(roughness_m));
-        sc.overrides.layer_shear_stiffness_n_m3 = Some(shear_n_m3);
-        let model = Model::build(&sc).unwrap();
-        let tables = modes::mode_tables(&model).unwrap();
-        tables.stuck_lower[model.geometry.n_waves].frequency_hz
+        stuck_operating_hz_sheared(150.0, Some(roughness_m), shear_n_m3)
     };
     let preset = stuck_operating_hz(150.0, None);
     assert!(shear.contains(&2.5e11) && rough.contains(&3.016e-7));

@@ -880,7 +880,6 @@ impl Study {
                         "false on the first sweep (a sweep pairs with the one before it)",
                     ));
                 };
-                let before: &Sweep = before;
                 if before.values.len() != values.len() {
                     return Err(refused(&format!(
                         "a sweep with as many values as the one before it ({}: {} values; {}: {})",

@@ -186,7 +186,7 @@ fn unrelated_component_at_minus_30_db_is_squeal() {
     let c = r
         .squeal
         .iter()
-        .find(|c| c.source == "stator harmonic 2")
+        .find(|c| c.sources.iter().any(|s| s == "stator harmonic 2"))
         .unwrap_or_else(|| panic!("{:?}", r.squeal));
     assert!((c.frequency_hz - f_sq).abs() < resolution, "{c:?}");
     assert!((c.level_db - level_db).abs() < 0.5, "{c:?}");
@@ -194,8 +194,68 @@ fn unrelated_component_at_minus_30_db_is_squeal() {
     assert!(r
         .squeal
         .iter()
-        .filter(|c| c.source.starts_with("stator"))
+        .filter(|c| c.sources.iter().any(|s| s.starts_with("stator")))
         .all(|c| (c.frequency_hz - f_sq).abs() < resolution));
+}
+
+#[test]
+fn a_beat_gives_side_bands_and_an_unlocked_tone_is_the_only_squeal() {
+    // The operating wave modulated at fm with overtones (a nonlinear beat
+    // has them): side bands at F + k fm, k = -3..3, at m_k / 2 of the main
+    // peak (-16.5, -26.0, -32.0 dB), all above the -40 dB threshold. One tone
+    // locked to neither, at -30 dB in harmonic 2, is squeal, though 19.6 kHz
+    // is 28 beats from zero: no chain of lower orders leads to it.
+    let fm = 700.0;
+    let depths = [0.3, 0.1, 0.05];
+    let (f_sq, level_db) = (19_600.0, -30.0);
+    let a_sq = 2e-6 * 10f64.powf(level_db / 20.0);
+    let path = write("beat-and-squeal.mcap", |t| {
+        let envelope: f64 = 1.0
+            + depths
+                .iter()
+                .enumerate()
+                .map(|(i, m)| m * (2.0 * PI * (i + 1) as f64 * fm * t).cos())
+                .sum::<f64>();
+        let mut q = travelling(t, 2e-6 * envelope, F);
+        q[2 * 2 - 1] = a_sq * (2.0 * PI * f_sq * t).cos();
+        with_drive(q, t)
+    });
+    let r = report(&path);
+    assert_eq!(r.beating.verdict, "sustained", "{:?}", r.beating);
+    let fb = r.beating.beat_frequency_hz.unwrap();
+    assert!((fb - fm).abs() < 0.01 * fm, "beat {fb}");
+    let resolution = F / PERIODS as f64;
+    // Each side band once, with the signals it appears in.
+    assert_eq!(r.side_bands.len(), 6, "{:#?}", r.side_bands);
+    for k in [-3, -2, -1, 1, 2, 3] {
+        let want = F + k as f64 * fm;
+        let c = r
+            .side_bands
+            .iter()
+            .find(|c| (c.frequency_hz - want).abs() < resolution)
+            .unwrap_or_else(|| panic!("no side band near {want}: {:#?}", r.side_bands));
+        assert_eq!((c.drive_order, c.beat_order), (1, Some(k)), "{c:?}");
+        let level = 20.0 * (depths[k.unsigned_abs() as usize - 1] / 2.0f64).log10();
+        assert!((c.level_db - level).abs() < 0.5, "{c:?} vs {level} dB");
+        for source in ["stator harmonic 3", "probe 1 stator displacement"] {
+            assert!(
+                c.sources.iter().any(|s| s == source),
+                "{c:?} lacks {source}"
+            );
+        }
+    }
+    assert_eq!(r.squeal.len(), 1, "{:#?}", r.squeal);
+    let c = &r.squeal[0];
+    assert!((c.frequency_hz - f_sq).abs() < resolution, "{c:?}");
+    assert!((c.level_db - level_db).abs() < 0.5, "{c:?}");
+    assert_eq!(
+        c.sources,
+        ["stator harmonic 2", "probe 1 stator displacement"],
+        "{c:?}"
+    );
+    let text = r.to_text();
+    assert_eq!(text.matches("  squeal ").count(), 1, "{text}");
+    assert_eq!(text.matches("  side band ").count(), 6, "{text}");
 }
 
 #[test]

@@ -16,6 +16,7 @@
 //! brakes. About 15 min: ignored by default, run in CI's long step.
 
 mod steady_common;
+mod usm_cli;
 
 use steady_common::*;
 use usm::model::Model;
@@ -701,4 +702,76 @@ fn the_default_start_up_settles_at_the_steady_no_load_speed() {
         .collect();
     assert!(growing.is_empty(), "{growing:?}");
     assert!(last.squeal.is_empty(), "{:?}", last.squeal);
+}
+
+/// `usm steady --sweep-speed 140..80 --points 13 --stability` on the default
+/// `usr60-operation`: the operation branch runs from 140 rpm down to its
+/// turning point (88.9 rpm), where the speed-controlled branch is a saddle,
+/// and turns back up as the braking branch. Every state past the turning
+/// point has a real multiplier above 1 (the mode that crosses 1 at the
+/// fold), so every one reports UNSTABLE; the operating branch before it
+/// keeps its verdict, stable. The neutral multiplier of the orbit sits in
+/// the same window near 1 as the growing one: this is the case the
+/// neutral's selection must tell apart (`select_neutral`).
+#[test]
+#[ignore]
+fn past_the_turning_point_every_state_grows() {
+    let (code, out, err) = usm_cli::usm(&[
+        "steady",
+        "--sweep-speed",
+        "140..80",
+        "--points",
+        "13",
+        "--stability",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let points = v["points"].as_array().unwrap();
+    let stability = v["stability"].as_array().unwrap();
+    assert_eq!(points.len(), stability.len());
+    let turn = points
+        .iter()
+        .position(|p| p[1].as_bool().unwrap())
+        .expect("a turning point");
+    let speed = |k: usize| points[k][0].as_f64().unwrap();
+    assert!(
+        (speed(turn) - 88.9).abs() < 0.1,
+        "turning point at {} rpm",
+        speed(turn)
+    );
+    let verdict = |k: usize| {
+        (
+            stability[k]["stable"].as_bool(),
+            stability[k]["largest_growth_rate_per_s"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+        )
+    };
+    for k in 0..points.len() {
+        println!("{:8.3} rpm: {:?}", speed(k), verdict(k));
+    }
+    for k in 0..turn {
+        assert_eq!(
+            verdict(k).0,
+            Some(true),
+            "{} rpm: {:?}",
+            speed(k),
+            verdict(k)
+        );
+    }
+    let past: Vec<usize> = (turn + 1..points.len()).collect();
+    assert!(
+        past.len() >= 10,
+        "{} states past the turning point",
+        past.len()
+    );
+    for k in past {
+        let (stable, rate) = verdict(k);
+        assert!(
+            stable == Some(false) && rate > 0.0,
+            "{} rpm past the turning point: {stable:?} at {rate} 1/s",
+            speed(k)
+        );
+    }
 }

@@ -221,3 +221,75 @@ fn modes_prints_three_tables_and_json() {
     assert_eq!(v["coupled_lower"].as_array().unwrap().len(), 16);
     assert_eq!(v["coupled_upper"].as_array().unwrap().len(), 16);
 }
+
+#[test]
+fn a_drive_beyond_the_piezo_layers_field_limit() {
+    // 1e9 V over the 1 mm layer is 1e6 kV/mm; the preset's limit is
+    // 1 kV/mm (motor.piezo_max_field_v_m), so 1000 V.
+    assert_one_line_error(
+        "voltage.toml",
+        "[excitation]\nvoltage_a_v = 1e9\n",
+        &["excitation.voltage_a_v", "1000000000", "at most 1000 V"],
+    );
+    assert_one_line_error(
+        "voltage_schedule.toml",
+        "[[schedule]]\ntime_s = 1e-3\nquantity = \"voltage_b_v\"\nvalue = 1500.0\n",
+        &["schedule[0].value", "1500", "at most 1000 V"],
+    );
+    // A thinner layer lowers it with the same field.
+    assert_one_line_error(
+        "voltage_thin.toml",
+        "[motor]\npiezo_height_m = 2e-4\n[excitation]\nvoltage_a_v = 300.0\n",
+        &["excitation.voltage_a_v", "at most 200 V"],
+    );
+}
+
+#[test]
+fn a_schedule_to_an_absurd_frequency_is_refused_before_it_runs() {
+    // 1e15 Hz from 1 ms on: the period bound counts the scheduled
+    // frequency, 4e12 periods in the preset's 5 ms.
+    let text = "[[schedule]]\ntime_s = 1e-3\nquantity = \"frequency_hz\"\nvalue = 1e15\n";
+    assert_one_line_error(
+        "frequency_schedule.toml",
+        text,
+        &[
+            "simulation.duration_s",
+            "at most 1e7 excitation periods",
+            "1e15 Hz",
+        ],
+    );
+    let path = scenario_file("frequency_schedule_run.toml", text);
+    let (code, err) = run(&["run", path.to_str().unwrap(), "--quiet", "-o", "/dev/null"]);
+    assert_eq!((code, err.lines().count()), (2, 1), "{err}");
+    // Within the period bound, the frequency bound: the free stator's
+    // highest retained mode (harmonic 15 of the preset, 380.0 kHz).
+    assert_one_line_error(
+        "frequency_mode.toml",
+        "[simulation]\nduration_s = 1e-3\n[[schedule]]\ntime_s = 1e-4\nquantity = \"frequency_hz\"\nvalue = 1e6\n",
+        &["schedule[0].value", "at most 3.799895e5 Hz", "model.harmonics = 15"],
+    );
+    assert_one_line_error(
+        "frequency_start.toml",
+        "[excitation]\nfrequency_hz = 4e5\n",
+        &["excitation.frequency_hz", "at most 3.799895e5 Hz"],
+    );
+    // --duration-s is held to the same count.
+    let path = scenario_file(
+        "frequency_ok.toml",
+        "[[schedule]]\ntime_s = 1e-3\nquantity = \"frequency_hz\"\nvalue = 3e5\n",
+    );
+    let (code, err) = run(&[
+        "run",
+        path.to_str().unwrap(),
+        "--duration-s",
+        "40",
+        "--quiet",
+        "-o",
+        "/dev/null",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--duration-s") && err.contains("at most 1e7 excitation periods"),
+        "{err}"
+    );
+}

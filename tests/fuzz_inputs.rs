@@ -68,12 +68,20 @@ fn mutation() -> impl Strategy<Value = Mutation> {
     ]
 }
 
-/// Paths `(section, key)` of a document (top-level keys have section "").
+/// Paths `(section, key)` of a document (top-level keys have section "";
+/// the entries of an array of tables, such as `[[schedule]]`, are sections
+/// `name#i`).
 fn paths(doc: &toml::Table) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for (k, v) in doc {
         match v {
             Value::Table(t) => out.extend(t.keys().map(|kk| (k.clone(), kk.clone()))),
+            Value::Array(a) if a.iter().all(Value::is_table) && !a.is_empty() => {
+                for (i, entry) in a.iter().enumerate() {
+                    let t = entry.as_table().expect("checked");
+                    out.extend(t.keys().map(|kk| (format!("{k}#{i}"), kk.clone())));
+                }
+            }
             _ => out.push((String::new(), k.clone())),
         }
     }
@@ -86,6 +94,13 @@ fn apply(doc: &mut toml::Table, m: &Mutation) {
     let table = |doc: &mut toml::Table, s: &str| -> Option<*mut toml::Table> {
         if s.is_empty() {
             Some(doc as *mut _)
+        } else if let Some((name, i)) = s.split_once('#') {
+            let i: usize = i.parse().ok()?;
+            doc.get_mut(name)
+                .and_then(|v| v.as_array_mut())
+                .and_then(|a| a.get_mut(i))
+                .and_then(|v| v.as_table_mut())
+                .map(|t| t as *mut _)
         } else {
             doc.get_mut(s)
                 .and_then(|v| v.as_table_mut())
@@ -123,14 +138,45 @@ fn apply(doc: &mut toml::Table, m: &Mutation) {
 }
 
 /// Validation and model building of any document: Ok, or one clear line.
+/// An accepted document's drive stays where the model means something.
 fn check_document(text: &str) -> Result<(), TestCaseError> {
     match usm::scenario::Scenario::from_toml_str(text, "fuzz") {
         Ok(sc) => match usm::model::Model::build(&sc) {
-            Ok(_) => Ok(()),
+            Ok(model) => accepted_drive_is_bounded(&model),
             Err(e) => one_line(&e.to_string()),
         },
         Err(e) => one_line(&e.to_string()),
     }
+}
+
+/// Every voltage within the piezo layer's field limit, every frequency
+/// below the free stator's highest retained mode, at most 1e7 periods.
+fn accepted_drive_is_bounded(model: &usm::model::Model) -> Result<(), TestCaseError> {
+    use usm::scenario::Quantity;
+    let sc = &model.scenario;
+    let p = &model.parameters;
+    let value = |name: &str| p.get(name).expect("resolved").value;
+    let limit_v = value("motor.piezo_max_field_v_m") * value("motor.piezo_height_m");
+    for q in [Quantity::VoltageAV, Quantity::VoltageBV] {
+        let start = match q {
+            Quantity::VoltageAV => sc.excitation.voltage_a_v,
+            _ => sc.excitation.voltage_b_v,
+        };
+        let (lo, hi) = usm::sim::drive::Signal::from_schedule(start, q, &sc.schedule).range();
+        prop_assert!(
+            lo.abs().max(hi.abs()) <= limit_v,
+            "{q:?} reaches {lo}..{hi} V over {limit_v} V"
+        );
+    }
+    let highest_hz = usm::model::highest_mode_hz(&model.stator_matrices).expect("eigen");
+    let (_, f_max) = sc.frequency_signal().range();
+    prop_assert!(
+        f_max <= highest_hz,
+        "drive reaches {f_max} Hz over {highest_hz} Hz"
+    );
+    let periods = sc.excitation_periods(sc.simulation.duration_s);
+    prop_assert!(periods <= usm::scenario::MAX_PERIODS, "{periods} periods");
+    Ok(())
 }
 
 fn one_line(msg: &str) -> Result<(), TestCaseError> {

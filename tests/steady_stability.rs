@@ -230,6 +230,60 @@ fn one_wavelength_operating_point_is_stable() {
     assert!((rep.neutral_multiplier - 1.0).abs() < 1e-5);
 }
 
+/// Under a prescribed speed the rotor's angle is a second neutral: the
+/// bodies are uniform, so shifting the rotor moves nothing, and its
+/// multiplier is 1 to round-off, as the orbit's own is to the integration
+/// error (both within `NEUTRAL_TIE`). Their eigenvectors span a plane that
+/// holds the orbit's tangent, so neither need be parallel to it: the one
+/// better aligned is the neutral, the other is reported neither as the
+/// neutral nor as a mode, and the verdict is the one-wavelength state's
+/// under its torque load: stable.
+#[test]
+fn under_a_prescribed_speed_the_rotor_angle_is_a_second_neutral() {
+    use usm::steady::stability::NEUTRAL_TIE;
+    let model = one_wave_model();
+    let loaded = operating_state(&model);
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let mut op = loaded.point;
+    op.load = SteadyLoad::Speed {
+        speed_rpm: loaded.report.speed_rpm,
+    };
+    let st = solver.solve(&op, Some(&loaded.unknowns)).unwrap();
+    assert!(
+        rel(st.report.torque_nm, 0.1) < 1e-6,
+        "{}",
+        st.report.torque_nm
+    );
+    let rep = analyze(&model, &st, &StabilityOptions::default()).unwrap();
+    let near_one: Vec<_> = rep
+        .multipliers
+        .iter()
+        .filter(|(re, im)| (re - 1.0).hypot(*im) < NEUTRAL_TIE)
+        .collect();
+    assert_eq!(near_one.len(), 2, "{near_one:?}");
+    let tied: Vec<_> = rep
+        .neutral_candidates
+        .iter()
+        .filter(|c| (c.multiplier - 1.0).abs() < NEUTRAL_TIE)
+        .collect();
+    assert_eq!(tied.len(), 2, "{:?}", rep.neutral_candidates);
+    let best = tied.iter().map(|c| c.alignment).fold(0.0, f64::max);
+    assert_eq!(rep.neutral_alignment, best, "{:?}", rep.neutral_candidates);
+    assert!((rep.neutral_multiplier - 1.0).abs() < NEUTRAL_TIE);
+    assert!(
+        rep.modes
+            .iter()
+            .all(|m| (m.multiplier_re - 1.0).hypot(m.multiplier_im) >= NEUTRAL_TIE),
+        "{:?}",
+        rep.modes.first()
+    );
+    assert!(
+        rep.reliable && rep.stable,
+        "largest growth {} 1/s",
+        rep.largest_growth_rate_per_s
+    );
+}
+
 /// `SteadyState::scenario` starts the transient exactly on the steady
 /// state: its initial state vector is the state's coordinates, velocities
 /// and rotor speed, bit for bit, the drive at phase 0 and without schedule.

@@ -174,13 +174,51 @@ pub struct HarmonicReport {
     pub per_period_m: Vec<f64>,
 }
 
-/// A spectral component.
+/// A spectral peak of one signal.
 #[derive(Debug, Clone, Serialize)]
 pub struct Component {
     pub source: String,
     pub frequency_hz: f64,
     /// Level relative to the main peak of that source (dB).
     pub level_db: f64,
+}
+
+/// What a spectral component is locked to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ComponentClass {
+    /// A multiple `n f_drive` of the drive.
+    Harmonic,
+    /// A side band of the beat, `n f_drive + k f_beat` (k != 0).
+    SideBand,
+    /// Locked to neither: sub-harmonic or parasitic vibration.
+    Squeal,
+}
+
+/// One spectral component, seen in one or more signals.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpectralComponent {
+    pub class: ComponentClass,
+    /// Frequency of its strongest appearance (Hz).
+    pub frequency_hz: f64,
+    /// Its largest level, each signal's relative to that signal's main peak (dB).
+    pub level_db: f64,
+    /// The nearest multiple `n` of the drive, and for a side band the beat
+    /// order `k` in `n f_drive + k f_beat`.
+    pub drive_order: u32,
+    pub beat_order: Option<i32>,
+    /// The signals it appears in, strongest first.
+    pub sources: Vec<String>,
+}
+
+/// A peak of one signal with the frequency tolerance of that signal's spectrum.
+#[derive(Debug, Clone)]
+struct SourcedPeak {
+    source: String,
+    frequency_hz: f64,
+    level_db: f64,
+    /// The spectrum's resolution `1 / (n dt)` (Hz).
+    resolution_hz: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -250,7 +288,10 @@ pub struct Report {
     pub electrodes: Vec<Electrode>,
     pub harmonics: Vec<HarmonicReport>,
     pub beating: BeatReport,
-    pub squeal: Vec<Component>,
+    /// Components locked to neither the drive nor the beat (one per frequency).
+    pub squeal: Vec<SpectralComponent>,
+    /// Side bands of a detected beat, `n f_drive + k f_beat`.
+    pub side_bands: Vec<SpectralComponent>,
     pub settling: Vec<Settling>,
     /// Where the growing harmonics' energy comes from (with `/harmonic_power`).
     pub growth_ledger: Vec<GrowthLedger>,
@@ -504,30 +545,130 @@ fn db(ratio: f64) -> f64 {
     20.0 * ratio.max(1e-300).log10()
 }
 
-/// Is `f` within `tol` of a positive multiple of `f0`?
-fn is_multiple(f: f64, f0: f64, tol: f64) -> bool {
-    let n = (f / f0).round();
-    n >= 1.0 && (f - n * f0).abs() <= tol
+/// The drive's multiples are told apart within this many spectral
+/// resolutions (the Hann window's main lobe is 2 resolutions wide on each side),
+/// or within 1e-3 of the drive where the window is long.
+const HARMONIC_TOLERANCE_RESOLUTIONS: f64 = 2.5;
+
+/// Peaks of `s` above `threshold_db` re `main`, away from zero frequency.
+fn sourced_peaks(source: &str, s: &Spectrum, main: f64, threshold_db: f64) -> Vec<SourcedPeak> {
+    let resolution_hz = s.resolution_hz();
+    s.peaks(
+        main * 10f64.powf(threshold_db / 20.0),
+        HARMONIC_TOLERANCE_RESOLUTIONS * resolution_hz,
+    )
+    .into_iter()
+    .map(|p| SourcedPeak {
+        source: source.to_string(),
+        frequency_hz: p.frequency_hz,
+        level_db: db(p.amplitude / main),
+        resolution_hz,
+    })
+    .collect()
 }
 
-/// Components of `x` above `threshold_db` re its main peak that are not
-/// multiples of `f0`.
-fn non_harmonic_components(
-    source: &str,
-    s: &Spectrum,
-    main: f64,
-    f0: f64,
-    threshold_db: f64,
-) -> Vec<Component> {
-    let tol = (2.5 * s.resolution_hz()).max(1e-3 * f0);
-    let min_f = 2.5 * s.resolution_hz();
-    s.peaks(main * 10f64.powf(threshold_db / 20.0), min_f)
+/// The drive's frequency over the analysis window: its mean and its range
+/// (a schedule may sweep it).
+#[derive(Debug, Clone, Copy)]
+struct DriveBand {
+    mean_hz: f64,
+    min_hz: f64,
+    max_hz: f64,
+}
+
+/// Classifies a frequency against the drive and the beat `fb`: `(class, n,
+/// k)`. A harmonic lies within the harmonic tolerance of `n f` for a drive
+/// frequency `f` the window holds (n >= 1); a side band within one
+/// resolution of `n f0 + k fb` (`f0` the mean drive) with `0 < |k| fb < f0 / 2`
+/// (so the combs of neighbouring multiples do not overlap; the chain rule of
+/// [`spectral_components`] then keeps only orders reached from the carrier);
+/// the rest is squeal.
+fn classify(
+    f: f64,
+    resolution_hz: f64,
+    drive: DriveBand,
+    beat_hz: Option<f64>,
+) -> (ComponentClass, u32, Option<i32>) {
+    let f0 = drive.mean_hz;
+    let n = (f / f0).round().max(0.0);
+    let harmonic_tol = (HARMONIC_TOLERANCE_RESOLUTIONS * resolution_hz).max(1e-3 * f0);
+    let lowest = ((f - harmonic_tol) / drive.max_hz).floor().max(1.0) as u64;
+    let highest = ((f + harmonic_tol) / drive.min_hz).ceil().max(0.0) as u64;
+    let on_a_multiple = (lowest..=highest).any(|m| {
+        let m = m as f64;
+        f >= m * drive.min_hz - harmonic_tol && f <= m * drive.max_hz + harmonic_tol
+    });
+    if on_a_multiple {
+        return (ComponentClass::Harmonic, n as u32, None);
+    }
+    if let Some(fb) = beat_hz.filter(|fb| *fb > 0.0) {
+        let k = ((f - n * f0) / fb).round();
+        if k != 0.0 && k.abs() * fb < 0.5 * f0 && (f - (n * f0 + k * fb)).abs() <= resolution_hz {
+            return (ComponentClass::SideBand, n as u32, Some(k as i32));
+        }
+    }
+    (ComponentClass::Squeal, n as u32, None)
+}
+
+/// One component per frequency: peaks of different signals within the
+/// coarser of their resolutions are one component, classified at its
+/// strongest appearance. Harmonics of the drive are left out.
+fn spectral_components(
+    mut peaks: Vec<SourcedPeak>,
+    drive: DriveBand,
+    beat_hz: Option<f64>,
+) -> Vec<SpectralComponent> {
+    // Strongest first, so each component takes its frequency from there.
+    peaks.sort_by(|a, b| b.level_db.total_cmp(&a.level_db));
+    let mut groups: Vec<(SourcedPeak, Vec<String>)> = Vec::new();
+    for p in peaks {
+        let home = groups.iter_mut().find(|(lead, _)| {
+            (lead.frequency_hz - p.frequency_hz).abs() <= lead.resolution_hz.max(p.resolution_hz)
+        });
+        match home {
+            Some((_, sources)) => {
+                if !sources.contains(&p.source) {
+                    sources.push(p.source);
+                }
+            }
+            None => {
+                let sources = vec![p.source.clone()];
+                groups.push((p, sources));
+            }
+        }
+    }
+    let classes: Vec<(ComponentClass, u32, Option<i32>)> = groups
+        .iter()
+        .map(|(lead, _)| classify(lead.frequency_hz, lead.resolution_hz, drive, beat_hz))
+        .collect();
+    // A modulation's side bands form a chain from the carrier: order k
+    // stands only with every lower order present on one side or the other
+    // (an isolated line that happens to fall on the comb, such as a
+    // sub-harmonic at 28 beats from zero, is not the beat's).
+    let present = |n: u32, k: i32| {
+        classes
+            .iter()
+            .any(|c| c.0 == ComponentClass::SideBand && c.1 == n && c.2 == Some(k))
+    };
+    let chained = |n: u32, k: i32| (1..k.abs()).all(|j| present(n, j) || present(n, -j));
+    groups
         .into_iter()
-        .filter(|p| !is_multiple(p.frequency_hz, f0, tol))
-        .map(|p| Component {
-            source: source.to_string(),
-            frequency_hz: p.frequency_hz,
-            level_db: db(p.amplitude / main),
+        .zip(classes.iter().copied())
+        .filter_map(|((lead, sources), (class, drive_order, beat_order))| {
+            let class = match (class, beat_order) {
+                (ComponentClass::SideBand, Some(k)) if !chained(drive_order, k) => {
+                    ComponentClass::Squeal
+                }
+                _ => class,
+            };
+            (class != ComponentClass::Harmonic).then_some(SpectralComponent {
+                class,
+                frequency_hz: lead.frequency_hz,
+                level_db: lead.level_db,
+                drive_order,
+                beat_order: beat_order.filter(|_| class == ComponentClass::SideBand),
+                sources,
+            })
         })
         .collect()
 }
@@ -580,8 +721,18 @@ fn log_rate(ends: &[f64], amp: &[f64]) -> f64 {
     fit_line(&x, &y).1
 }
 
-/// Growth within the window: from the lowest amplitude before the largest to
-/// the largest, if that is more than a decade over at least five periods.
+/// Amplitudes below this fraction of the operating amplitude are numerical
+/// noise, never growth. Measured on the default start-up run for 20 ms: every
+/// harmonic off the operating family stays below 1.4e-19 m against the
+/// 2.0 um wave (7e-14 of it), with fitted rates of up to 18,000 1/s on that
+/// noise; the smallest seed the growth tests start from is 1 pm (5e-7 of the
+/// wave). The floor sits four decades above the first and over two below the
+/// second.
+pub const GROWTH_FLOOR_FRACTION: f64 = 1e-9;
+
+/// Growth within the window: from the lowest amplitude above `floor_m` before
+/// the largest to the largest, if that is more than a decade over at least
+/// five periods (only periods above the floor take part).
 /// The rate is fitted on the stretch of that rise that rises most while the
 /// logarithm of the amplitude stays a straight line (largest deviation from
 /// the least-squares line below 0.15, i.e. the growth is exponential there):
@@ -592,13 +743,20 @@ fn log_rate(ends: &[f64], amp: &[f64]) -> f64 {
 fn growth_segment(
     ends: &[f64],
     amp: &[f64],
+    floor_m: f64,
 ) -> Option<(f64, std::ops::Range<usize>, (usize, usize))> {
     let n = amp.len();
     if n < 5 {
         return None;
     }
     let k_max = (0..n).max_by(|&a, &b| amp[a].total_cmp(&amp[b]))?;
-    let k_min = (0..=k_max).min_by(|&a, &b| amp[a].total_cmp(&amp[b]))?;
+    // Round-off is not growth: the rise is looked for above the floor only.
+    if amp[k_max] <= floor_m {
+        return None;
+    }
+    let k_min = (0..=k_max)
+        .filter(|&k| amp[k] > floor_m)
+        .min_by(|&a, &b| amp[a].total_cmp(&amp[b]))?;
     if k_max < k_min + 5
         || amp[k_min].is_nan()
         || amp[k_min] <= 0.0
@@ -610,7 +768,7 @@ fn growth_segment(
     let stride = ((k_max - k_min + 1) / 300).max(1);
     let idx: Vec<usize> = (k_min..=k_max)
         .step_by(stride)
-        .filter(|&k| amp[k] > 0.0)
+        .filter(|&k| amp[k] > floor_m)
         .collect();
     let x: Vec<f64> = idx.iter().map(|&k| ends[k]).collect();
     let y: Vec<f64> = idx.iter().map(|&k| amp[k].ln()).collect();
@@ -725,7 +883,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
             if amp.is_empty() {
                 continue;
             }
-            let growth = growth_segment(&ends_b, &amp);
+            let growth = growth_segment(&ends_b, &amp, GROWTH_FLOOR_FRACTION * op_level);
             let exceeds_at_s = ends_b
                 .iter()
                 .zip(&amp)
@@ -823,8 +981,9 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     }
     .to_string();
 
-    // Squeal.
-    let mut squeal = Vec::new();
+    // Spectral components of the stator modes, the probe and the currents:
+    // harmonics of the drive, side bands of a detected beat, squeal.
+    let mut peaks = Vec::new();
     if op_main > 1e-299 {
         for h in harmonics.iter().filter(|h| h.body == "stator") {
             let x: Vec<f64> = c
@@ -833,11 +992,10 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
                 .map(|q| cos_coordinate(q, h.harmonic))
                 .collect();
             let s = Spectrum::new(&x, dt);
-            squeal.extend(non_harmonic_components(
+            peaks.extend(sourced_peaks(
                 &format!("stator harmonic {}", h.harmonic),
                 &s,
                 op_main,
-                f0,
                 o.squeal_threshold_db,
             ));
         }
@@ -845,11 +1003,10 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     if c.probe.len() >= 8 {
         let s = Spectrum::new(&c.probe, dt);
         let main = s.amplitude_at(f0).max(1e-300);
-        squeal.extend(non_harmonic_components(
+        peaks.extend(sourced_peaks(
             "probe 1 stator displacement",
             &s,
             main,
-            f0,
             o.squeal_threshold_db,
         ));
         spectra.push(spectrum_db("probe 1 stator displacement", &s, main));
@@ -858,30 +1015,20 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
     for (name, x) in [("current A", &c.ia), ("current B", &c.ib)] {
         let s = Spectrum::new(x, dt_e);
         let main = s.amplitude_at(f0).max(1e-300);
-        squeal.extend(non_harmonic_components(
-            name,
-            &s,
-            main,
-            f0,
-            o.squeal_threshold_db,
-        ));
+        peaks.extend(sourced_peaks(name, &s, main, o.squeal_threshold_db));
         if name == "current A" {
             spectra.push(spectrum_db(name, &s, main));
         }
     }
-    // Sidebands of a detected beat (multiples of the excitation plus or minus
-    // one or two beat frequencies) are the beat's, not squeal.
-    if let (Some(fb), true) = (beat_frequency_hz, beat_verdict != "none") {
-        let tol = 2.5 * op_spec.resolution_hz();
-        squeal.retain(|c| {
-            let n = (c.frequency_hz / f0).round();
-            !(n >= 1.0
-                && [-2.0, -1.0, 1.0, 2.0]
-                    .iter()
-                    .any(|k| (c.frequency_hz - (n * f0 + k * fb)).abs() <= tol))
-        });
-    }
-    squeal.sort_by(|a, b| b.level_db.total_cmp(&a.level_db));
+    let beat_for_bands = beat_frequency_hz.filter(|_| beat_verdict != "none");
+    let drive = DriveBand {
+        mean_hz: f0,
+        min_hz: fmin,
+        max_hz: fmax,
+    };
+    let (side_bands, squeal): (Vec<_>, Vec<_>) = spectral_components(peaks, drive, beat_for_bands)
+        .into_iter()
+        .partition(|c| c.class == ComponentClass::SideBand);
     spectra.insert(0, spectrum_db("stator operating mode", &op_spec, op_main));
 
     // Means and settling.
@@ -1003,6 +1150,7 @@ pub fn analyze(path: &Path, o: &AnalysisOptions) -> Result<Report, String> {
             side_peaks,
         },
         squeal,
+        side_bands,
         settling,
         growth_ledger,
         period_end_s: ends,
@@ -1135,6 +1283,27 @@ impl Report {
                 "  driven harmonics   {driven} of the operating wave's family rise too (its forced response building up; table below)"
             );
         }
+        let sources = |c: &SpectralComponent| c.sources.join(", ");
+        for c in self.side_bands.iter().take(6) {
+            let k = c.beat_order.unwrap_or(0);
+            let _ = writeln!(
+                s,
+                "  side band          {:.3} kHz = {} x drive {} {} x beat, {:.1} dB ({})",
+                c.frequency_hz * 1e-3,
+                c.drive_order,
+                if k < 0 { "-" } else { "+" },
+                k.abs(),
+                c.level_db,
+                sources(c)
+            );
+        }
+        if self.side_bands.len() > 6 {
+            let _ = writeln!(
+                s,
+                "  side band          ... {} side bands in all",
+                self.side_bands.len()
+            );
+        }
         if self.squeal.is_empty() {
             let _ = writeln!(s, "  squeal             none");
         } else {
@@ -1144,7 +1313,7 @@ impl Report {
                     "  squeal             {:.3} kHz at {:.1} dB ({})",
                     c.frequency_hz * 1e-3,
                     c.level_db,
-                    c.source
+                    sources(c)
                 );
             }
             if self.squeal.len() > 6 {

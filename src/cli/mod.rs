@@ -276,14 +276,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
                         "--duration-s = {d}: must be a finite number > 0"
                     )));
                 }
-                let periods = d * model.scenario.excitation.frequency_hz;
-                if periods > crate::scenario::MAX_PERIODS {
-                    return Err(CliError::Input(format!(
-                        "--duration-s = {d:e}: must be at most {:e} excitation periods ({:.4e} s)",
-                        crate::scenario::MAX_PERIODS,
-                        crate::scenario::MAX_PERIODS / model.scenario.excitation.frequency_hz
-                    )));
-                }
+                model
+                    .scenario
+                    .check_period_bound("--duration-s", d)
+                    .map_err(input)?;
                 options.duration_s = d;
             }
             options.strict = strict;

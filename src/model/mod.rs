@@ -121,6 +121,43 @@ pub struct Model {
 /// Errors building a model (bad scenario values or impossible calibration).
 pub type ModelError = ScenarioError;
 
+/// The frequency of a body's highest retained mode (Hz).
+pub fn highest_mode_hz(body: &StructuralMatrices) -> Result<f64, String> {
+    let (values, _) = modes::generalized_eigen(&body.stiffness, &body.mass)?;
+    Ok(values.iter().copied().fold(0.0, f64::max).sqrt() / (2.0 * PI))
+}
+
+/// Every drive frequency the scenario reaches lies below the free stator's
+/// highest retained mode: above it the modes the basis leaves out would
+/// answer, and the truncated model means nothing.
+fn check_drive_frequencies(
+    scenario: &Scenario,
+    stator: &StructuralMatrices,
+) -> Result<(), ModelError> {
+    let highest_hz = highest_mode_hz(stator).map_err(ScenarioError::new)?;
+    let allowed = format!(
+        "at most {highest_hz:.6e} Hz, the free stator's highest retained mode (model.harmonics = {})",
+        scenario.model.harmonics
+    );
+    if scenario.excitation.frequency_hz > highest_hz {
+        return Err(ScenarioError::field(
+            "excitation.frequency_hz",
+            scenario.excitation.frequency_hz,
+            &allowed,
+        ));
+    }
+    for (i, entry) in scenario.schedule.iter().enumerate() {
+        if entry.quantity == crate::scenario::Quantity::FrequencyHz && entry.value > highest_hz {
+            return Err(ScenarioError::field(
+                &format!("schedule[{i}].value"),
+                entry.value,
+                &allowed,
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Model {
     /// Resolves parameters, calibrates and assembles everything.
     pub fn build(scenario: &Scenario) -> Result<Self, ModelError> {
@@ -308,6 +345,7 @@ impl Model {
             }
         }
         let stator_bending_d = stator.bending_stiffness_n_m;
+        check_drive_frequencies(scenario, &stator_matrices)?;
         let mut rotor_matrices = matrices::beam_matrices(&rotor_basis, &rotor, s);
 
         let ring_fraction = geometry.ring_fraction;

@@ -5,6 +5,7 @@
 //! field, the value and what is allowed.
 
 pub mod motor;
+pub mod schedule;
 
 use std::fmt;
 use std::path::Path;
@@ -592,6 +593,74 @@ impl Scenario {
         Ok((params, set))
     }
 
+    /// Excitation periods in `[0, duration_s]`, `integral of f dt` over the
+    /// frequency schedule (exact: the schedule is piecewise linear).
+    pub fn excitation_periods(&self, duration_s: f64) -> f64 {
+        schedule::Signal::from_schedule(
+            self.excitation.frequency_hz,
+            Quantity::FrequencyHz,
+            &self.schedule,
+        )
+        .integral(duration_s)
+    }
+
+    /// The run may hold at most [`MAX_PERIODS`] excitation periods, counted
+    /// over the frequencies the schedule reaches.
+    pub fn check_period_bound(&self, field: &str, duration_s: f64) -> Result<(), ScenarioError> {
+        let periods = self.excitation_periods(duration_s);
+        if periods > MAX_PERIODS {
+            let (_, f_max) = self.frequency_signal().range();
+            return Err(ScenarioError::field(
+                field,
+                format!("{duration_s:e}"),
+                &format!(
+                    "at most {MAX_PERIODS:e} excitation periods (this drive, up to {f_max:e} Hz, makes {periods:.4e})"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The drive frequency in time.
+    pub fn frequency_signal(&self) -> schedule::Signal {
+        schedule::Signal::from_schedule(
+            self.excitation.frequency_hz,
+            Quantity::FrequencyHz,
+            &self.schedule,
+        )
+    }
+
+    /// Every voltage amplitude the drive reaches stays within the piezo
+    /// layer's field limit, `motor.piezo_max_field_v_m * motor.piezo_height_m`.
+    fn check_drive_limits(&self) -> Result<(), ScenarioError> {
+        let (p, _) = self.motor_parameters()?;
+        let limit_v = p.piezo_max_field_v_m * p.piezo_height_m;
+        let allowed = format!(
+            "at most {limit_v} V (the piezo layer's field limit motor.piezo_max_field_v_m = {:e} V/m over motor.piezo_height_m = {:e} m)",
+            p.piezo_max_field_v_m, p.piezo_height_m
+        );
+        let e = &self.excitation;
+        for (field, v) in [
+            ("excitation.voltage_a_v", e.voltage_a_v),
+            ("excitation.voltage_b_v", e.voltage_b_v),
+        ] {
+            if v > limit_v {
+                return Err(ScenarioError::field(field, v, &allowed));
+            }
+        }
+        for (i, entry) in self.schedule.iter().enumerate() {
+            let voltage = matches!(entry.quantity, Quantity::VoltageAV | Quantity::VoltageBV);
+            if voltage && entry.value.abs() > limit_v {
+                return Err(ScenarioError::field(
+                    &format!("schedule[{i}].value"),
+                    entry.value,
+                    &allowed,
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Checks every value against its rule; the first violation is returned.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let (_, _) = self.motor_parameters()?;
@@ -715,19 +784,6 @@ impl Scenario {
         check("friction.alpha_s_m", f.alpha_s_m, Rule::Positive)?;
         let s = &self.simulation;
         check("simulation.duration_s", s.duration_s, Rule::Positive)?;
-        let periods = s.duration_s * self.excitation.frequency_hz;
-        if periods > MAX_PERIODS {
-            return Err(ScenarioError::field(
-                "simulation.duration_s",
-                format!("{:e}", s.duration_s),
-                &format!(
-                    "at most {:e} excitation periods ({:.4e} s at {} Hz)",
-                    MAX_PERIODS,
-                    MAX_PERIODS / self.excitation.frequency_hz,
-                    self.excitation.frequency_hz
-                ),
-            ));
-        }
         check(
             "simulation.balance_tolerance",
             s.balance_tolerance,
@@ -813,6 +869,8 @@ impl Scenario {
                 ));
             }
         }
+        self.check_drive_limits()?;
+        self.check_period_bound("simulation.duration_s", self.simulation.duration_s)?;
         let init = &self.initial;
         if !init.rotor_speed_rpm.is_finite() {
             return Err(ScenarioError::field(

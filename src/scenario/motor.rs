@@ -175,6 +175,8 @@ motor_parameters! {
         "seed Table 2.2, h31 (plane stress)";
     piezo_beta33_m_f: "m/F" = 9.0e7, Positive,
         "seed Table 2.2, beta33 (dielectric impermeability at constant strain)";
+    piezo_max_field_v_m: "V/m" = 1.0e6, Positive,
+        "not in the seed: the field up to which the linear piezo model is taken to hold; a drive amplitude above it times h_p is refused. Hard PZT (the seed's rod sample, PIC181, is one) depoles at its coercive field, of order 1 kV/mm, and is already nonlinear well below it (seed Section 4.1: the stator's resonance softens and jumps from 5 V on, and 150 V/mm is a usual drive)";
     contact_radius_m: "m" = 0.028_647_889_756_541_16, Positive,
         "not given consistently: r = 9 * [lambda] / (2 pi) with the reference wavelength [lambda] = 20 mm of Table 2.3 and 9 waves on the USR60 ring (stator outer radius 30 mm, Section 1.1)";
     strip_width_m: "m" = 1.984e-3, Positive,

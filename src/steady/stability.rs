@@ -47,7 +47,7 @@ use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
 use super::SteadyState;
-use crate::integrate::FixedStepper;
+use crate::integrate::{FixedStepper, OdeSystem};
 use crate::model::{FourierBasis, Model};
 use crate::sim::drive::{DriveWaveform, Excitation, Signal};
 use crate::sim::layer::TransientFriction;
@@ -73,6 +73,12 @@ pub const LAYER_ONLY_SHARE: f64 = 1e-2;
 /// Rigid share above which a multiplier of 1 is the rotor angle's neutral
 /// mode (under a prescribed speed), not a growing or decaying one.
 pub const RIGID_NEUTRAL_SHARE: f64 = 0.99;
+
+/// Multipliers closer to 1 than this count as 1 when the orbit's neutral is
+/// chosen. The neutral's own error is the map's truncation error: 4.7e-7 at
+/// 8 Dormand-Prince steps per shift at 41 kHz, 1.9e-8 at 16; a growing mode
+/// on a saddle branch sits at 1e-3 to 1e-2 from 1 (2000-3000 1/s over a map).
+pub const NEUTRAL_TIE: f64 = 1e-6;
 
 /// How the map and its derivative are computed.
 #[derive(Debug, Clone, Copy)]
@@ -147,6 +153,13 @@ pub struct FloquetMode {
     pub rigid_share: f64,
 }
 
+/// A real multiplier near 1 considered for the orbit's neutral.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct NeutralCandidateReport {
+    pub multiplier: f64,
+    pub alignment: f64,
+}
+
 /// The stability of one steady state.
 #[derive(Debug, Clone, Serialize)]
 pub struct StabilityReport {
@@ -167,6 +180,8 @@ pub struct StabilityReport {
     pub neutral_multiplier: f64,
     /// Alignment of its eigenvector with the orbit's tangent (1: parallel).
     pub neutral_alignment: f64,
+    /// Every real multiplier near 1 it was chosen from, with its alignment.
+    pub neutral_candidates: Vec<NeutralCandidateReport>,
     /// Growing modes living in the layer points alone (structure share
     /// below [`LAYER_ONLY_SHARE`]), not counted in `stable`.
     pub layer_only_modes: Vec<FloquetMode>,
@@ -209,8 +224,40 @@ impl FloquetMap<'_> {
         let n = self.n;
         self.full[..n].copy_from_slice(z);
         self.full[n..].fill(0.0);
+        self.forget_warm_starts();
         self.stepper
             .advance(&mut self.system, 0.0, time, steps, &mut self.full);
+        z.copy_from_slice(&self.full[..n]);
+        self.to_base_frame(z, shifts, time);
+    }
+
+    /// The smoothed law's slip solve starts from each point's previous rate:
+    /// cleared, every map is a function of its start alone (to the last bit,
+    /// whichever map and thread computes it, in whatever order).
+    fn forget_warm_starts(&mut self) {
+        self.system.ws.point_rate_m_s.fill(0.0);
+    }
+
+    /// [`FloquetMap::apply`], marking in `touched` every point in contact at
+    /// any stage of any step.
+    fn apply_tracking_contact(
+        &mut self,
+        z: &mut [f64],
+        shifts: usize,
+        time: f64,
+        steps: usize,
+        touched: &mut [bool],
+    ) {
+        let n = self.n;
+        self.full[..n].copy_from_slice(z);
+        self.full[n..].fill(0.0);
+        self.forget_warm_starts();
+        let mut tracked = ContactTracking {
+            system: &mut self.system,
+            touched,
+        };
+        self.stepper
+            .advance(&mut tracked, 0.0, time, steps, &mut self.full);
         z.copy_from_slice(&self.full[..n]);
         self.to_base_frame(z, shifts, time);
     }
@@ -296,6 +343,41 @@ impl FloquetMap<'_> {
     }
 }
 
+/// The motor system, recording which layer points each evaluation finds
+/// in contact.
+struct ContactTracking<'a, 'm> {
+    system: &'a mut MotorSystem<'m>,
+    touched: &'a mut [bool],
+}
+
+impl OdeSystem for ContactTracking<'_, '_> {
+    fn dim(&self) -> usize {
+        self.system.dim()
+    }
+
+    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) {
+        self.system.rhs(t, y, dydt);
+        self.mark();
+    }
+
+    fn implicit_components(&self) -> std::ops::Range<usize> {
+        self.system.implicit_components()
+    }
+
+    fn rhs_implicit(&mut self, t: f64, y: &[f64], gamma_h: f64, dydt: &mut [f64]) {
+        self.system.rhs_implicit(t, y, gamma_h, dydt);
+        self.mark();
+    }
+}
+
+impl ContactTracking<'_, '_> {
+    fn mark(&mut self) {
+        for (t, &state) in self.touched.iter_mut().zip(&self.system.ws.point_state) {
+            *t |= state != 0;
+        }
+    }
+}
+
 fn scales(
     layout: &Layout,
     z: &[f64],
@@ -366,10 +448,10 @@ pub fn analyze(
         super::SteadyLoad::Speed { speed_rpm } => Load::Speed(Signal::constant(speed_rpm)),
         super::SteadyLoad::Torque { torque_nm } => Load::Torque(Signal::constant(torque_nm)),
     };
-    let mut system = MotorSystem::with_friction(model, excitation, load, points, friction)
-        .map_err(|e| StabilityError::Input(e.to_string()))?;
-    system.preload_n = Signal::constant(op.preload_n);
-    let layout = system.layout;
+    let layout =
+        MotorSystem::with_friction(model, excitation.clone(), load.clone(), points, friction)
+            .map_err(|e| StabilityError::Input(e.to_string()))?
+            .layout;
     let n = layout.dim() - crate::sim::system::ENERGY_NAMES.len();
     let spacing_m = model.geometry.model_length_m / points as f64;
     let drift = state.wave_speed_m_s - state.rotor_speed_m_s;
@@ -381,18 +463,28 @@ pub fn analyze(
     }
     let shift_time = spacing_m / drift.abs();
     let omega = 2.0 * PI * op.frequency_hz;
-    let mut map = FloquetMap {
-        system,
-        layout,
-        stepper: FixedStepper::with_method(layout.dim(), options.scheme),
-        n,
-        full: vec![0.0; layout.dim()],
-        omega,
-        direction: state.wave_direction,
-        n_op: model.geometry.n_waves,
-        rotor_speed_m_s: state.rotor_speed_m_s,
-        drift_sign: if drift > 0.0 { 1 } else { -1 },
+    // One map per thread: each is a pure function of its input state (the
+    // system's workspace is scratch), so a column does not depend on which
+    // map computes it.
+    let build_map = || -> FloquetMap<'_> {
+        let mut system =
+            MotorSystem::with_friction(model, excitation.clone(), load.clone(), points, friction)
+                .expect("built once above");
+        system.preload_n = Signal::constant(op.preload_n);
+        FloquetMap {
+            system,
+            layout,
+            stepper: FixedStepper::with_method(layout.dim(), options.scheme),
+            n,
+            full: vec![0.0; layout.dim()],
+            omega,
+            direction: state.wave_direction,
+            n_op: model.geometry.n_waves,
+            rotor_speed_m_s: state.rotor_speed_m_s,
+            drift_sign: if drift > 0.0 { 1 } else { -1 },
+        }
     };
+    let mut map = build_map();
 
     // The linearization point.
     let mut z = vec![0.0; n];
@@ -412,7 +504,12 @@ pub fn analyze(
     let steps = shifts * options.steps_per_shift;
     let time = shifts as f64 * shift_time;
     let mut pz = z.clone();
-    map.apply(&mut pz, shifts, time, steps);
+    // Which points the map's own trajectory brings into contact: the others
+    // are free throughout, and a perturbation of a free point's shear only
+    // decays (it meets no pressure, moves no structure), so its column is
+    // known without integrating it (see the free points below).
+    let mut touched = vec![false; points];
+    map.apply_tracking_contact(&mut pz, shifts, time, steps, &mut touched);
     let orbit_residual = pz
         .iter()
         .zip(&z)
@@ -420,22 +517,43 @@ pub fn analyze(
         .map(|((a, b), s)| ((a - b) / s).abs())
         .fold(0.0, f64::max);
 
-    // The scaled derivative by central differences.
-    let mut jac = DMatrix::<f64>::zeros(n, n);
-    let mut plus = vec![0.0; n];
-    let mut minus = vec![0.0; n];
+    // The scaled derivative by central differences, one column per state
+    // component, in parallel.
+    let shear = layout.shear();
     let eps = options.relative_perturbation;
-    for col in 0..n {
-        let h = eps * scale[col];
-        plus.copy_from_slice(&z);
-        plus[col] += h;
-        map.apply(&mut plus, shifts, time, steps);
-        minus.copy_from_slice(&z);
-        minus[col] -= h;
-        map.apply(&mut minus, shifts, time, steps);
-        for row in 0..n {
-            jac[(row, col)] = (plus[row] - minus[row]) / (2.0 * eps) / scale[row];
-        }
+    let is_free = |col: usize| shear.contains(&col) && !touched[col - shear.start];
+    let first_free = (0..n).find(|&col| is_free(col));
+    let computed: Vec<usize> = (0..n)
+        .filter(|&col| !is_free(col) || Some(col) == first_free)
+        .collect();
+    let columns: Vec<(usize, Vec<f64>, u64)> = {
+        use rayon::prelude::*;
+        computed
+            .par_iter()
+            .map_init(
+                || (build_map(), vec![0.0; n], vec![0.0; n]),
+                |(m, plus, minus), &col| {
+                    let before = m.stepper.rhs_evaluations;
+                    let h = eps * scale[col];
+                    plus.copy_from_slice(&z);
+                    plus[col] += h;
+                    m.apply(plus, shifts, time, steps);
+                    minus.copy_from_slice(&z);
+                    minus[col] -= h;
+                    m.apply(minus, shifts, time, steps);
+                    let column = (0..n)
+                        .map(|row| (plus[row] - minus[row]) / (2.0 * eps) / scale[row])
+                        .collect();
+                    (col, column, m.stepper.rhs_evaluations - before)
+                },
+            )
+            .collect()
+    };
+    let mut jac = DMatrix::<f64>::zeros(n, n);
+    let mut column_evaluations = 0;
+    for (col, column, evaluations) in &columns {
+        jac.column_mut(*col).copy_from_slice(column);
+        column_evaluations += evaluations;
     }
 
     // The orbit's tangent (scaled): the map's start moved by a small time.
@@ -458,12 +576,16 @@ pub fn analyze(
     // e^-50. Their columns are dropped (what remains is the motor's block;
     // the dropped chain would be a nearly nilpotent cycle, the worst case
     // for the QR iteration).
-    let shear = layout.shear();
     let mut active: Vec<usize> = Vec::with_capacity(n);
     let mut free_multipliers = Vec::new();
+    let first_free_decay = first_free.map(|col| jac.column(col).norm());
     for col in 0..n {
         if !shear.contains(&col) {
             active.push(col);
+            continue;
+        }
+        if is_free(col) {
+            free_multipliers.push(first_free_decay.expect("computed"));
             continue;
         }
         let column = jac.column(col);
@@ -520,26 +642,35 @@ pub fn analyze(
         full
     };
 
-    // The neutral mode: among the real multipliers near 1, the one whose
-    // eigenvector lines up with the tangent.
-    // (on the motor's block: the free points' part is not in the eigenvectors)
+    // The neutral mode (the motion along the orbit, multiplier 1 exactly).
+    // Alignment with the tangent alone does not identify it: on a saddle
+    // branch a real growing multiplier of ~1.001 sits in the same window and
+    // its eigenvector can line up as well. So: among the real multipliers near
+    // 1 whose eigenvector aligns at least half as well as the best, the one
+    // closest to 1; multipliers within NEUTRAL_TIE of 1 count as 1 and are
+    // ordered by alignment (under a prescribed speed the rotor angle's
+    // neutral is also 1, and purely rigid: it is told apart below).
+    // (On the motor's block: the free points' part is not in the eigenvectors.)
     let tangent_norm = active
         .iter()
         .map(|&i| tangent[i] * tangent[i])
         .sum::<f64>()
         .sqrt();
-    let mut neutral: Option<(usize, f64)> = None;
-    for (idx, mu) in candidates.iter().enumerate() {
-        if (mu - Complex::new(1.0, 0.0)).norm() > 0.05 || mu.im.abs() > 1e-6 {
-            continue;
-        }
-        let x = eigenvector(*mu);
-        let dot: Complex<f64> = x.iter().zip(&tangent).map(|(a, &b)| a * b).sum();
-        let align = dot.norm() / (x.norm() * tangent_norm).max(1e-300);
-        if neutral.is_none_or(|(_, a)| align > a) {
-            neutral = Some((idx, align));
-        }
-    }
+    let near_one: Vec<NeutralCandidate> = candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, mu)| (*mu - Complex::new(1.0, 0.0)).norm() <= 0.05 && mu.im.abs() <= 1e-6)
+        .map(|(index, mu)| {
+            let x = eigenvector(*mu);
+            let dot: Complex<f64> = x.iter().zip(&tangent).map(|(a, &b)| a * b).sum();
+            NeutralCandidate {
+                index,
+                distance_from_one: (mu.re - 1.0).abs(),
+                alignment: dot.norm() / (x.norm() * tangent_norm).max(1e-300),
+            }
+        })
+        .collect();
+    let neutral = select_neutral(&near_one).map(|c| (c.index, c.alignment));
 
     let mut modes = Vec::new();
     let mut layer_only: Vec<FloquetMode> = Vec::new();
@@ -604,6 +735,13 @@ pub fn analyze(
         orbit_residual,
         neutral_multiplier,
         neutral_alignment,
+        neutral_candidates: near_one
+            .iter()
+            .map(|c| NeutralCandidateReport {
+                multiplier: candidates[c.index].re,
+                alignment: c.alignment,
+            })
+            .collect(),
         largest_growth_rate_per_s: largest,
         modes,
         layer_only_modes: layer_only,
@@ -615,9 +753,41 @@ pub fn analyze(
             free_multipliers.iter().sum::<f64>() / free_multipliers.len() as f64
         },
         steps_per_map: steps,
-        rhs_evaluations: map.stepper.rhs_evaluations,
+        rhs_evaluations: map.stepper.rhs_evaluations + column_evaluations,
         wall_s: started.elapsed().as_secs_f64(),
     })
+}
+
+/// A real multiplier near 1: its place among the candidates, its distance
+/// from 1 and its eigenvector's alignment with the orbit's tangent.
+#[derive(Debug, Clone, Copy)]
+struct NeutralCandidate {
+    index: usize,
+    distance_from_one: f64,
+    alignment: f64,
+}
+
+/// The orbit's neutral among `near_one` (see [`analyze`]): the closest to 1
+/// of those aligned at least half as well as the best, ties within
+/// [`NEUTRAL_TIE`] of 1 broken by alignment.
+fn select_neutral(near_one: &[NeutralCandidate]) -> Option<NeutralCandidate> {
+    let best = near_one.iter().map(|c| c.alignment).fold(0.0, f64::max);
+    let distance = |c: &NeutralCandidate| {
+        if c.distance_from_one < NEUTRAL_TIE {
+            0.0
+        } else {
+            c.distance_from_one
+        }
+    };
+    near_one
+        .iter()
+        .filter(|c| c.alignment >= 0.5 * best)
+        .min_by(|a, b| {
+            distance(a)
+                .total_cmp(&distance(b))
+                .then(b.alignment.total_cmp(&a.alignment))
+        })
+        .copied()
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -714,5 +884,50 @@ fn describe_mode(
         rotor_share: rotor / total,
         layer_share: layer / total,
         rigid_share: rigid / total,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn candidate(index: usize, multiplier: f64, alignment: f64) -> NeutralCandidate {
+        NeutralCandidate {
+            index,
+            distance_from_one: (multiplier - 1.0).abs(),
+            alignment,
+        }
+    }
+
+    #[test]
+    fn a_growing_saddle_mode_aligned_best_is_not_the_neutral() {
+        // The saddle branch's case: a real growing multiplier (2000 1/s over a
+        // 0.5 us map is 1.001) lines up with the tangent better than the
+        // neutral (its truncation error 4.7e-7).
+        let near = [candidate(0, 1.001, 0.97), candidate(1, 1.0 + 4.7e-7, 0.81)];
+        assert_eq!(select_neutral(&near).map(|c| c.index), Some(1));
+    }
+
+    #[test]
+    fn a_candidate_near_one_that_hardly_aligns_is_not_the_neutral() {
+        let near = [
+            candidate(0, 1.0 - 3e-8, 0.2),
+            candidate(1, 1.0 + 2e-4, 0.99),
+            candidate(2, 1.0 + 8e-7, 0.95),
+        ];
+        assert_eq!(select_neutral(&near).map(|c| c.index), Some(2));
+    }
+
+    #[test]
+    fn two_multipliers_of_one_are_told_apart_by_alignment() {
+        // Under a prescribed speed the rotor angle's neutral is 1 to round-off
+        // and the orbit's is 1 to the truncation error: both within the tie,
+        // the orbit's aligned best.
+        let near = [
+            candidate(0, 1.0 + 1e-15, 0.6),
+            candidate(1, 1.0 - 4e-7, 0.9),
+        ];
+        assert_eq!(select_neutral(&near).map(|c| c.index), Some(1));
+        assert!(select_neutral(&[]).is_none());
     }
 }

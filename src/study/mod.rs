@@ -1435,7 +1435,7 @@ fn transient(
                     .filter(|h| h.grows && !h.driven)
                     .count(),
             ),
-            squeal_source: squeal.map(|c| c.source.clone()),
+            squeal_source: squeal.map(|c| c.sources.join(", ")),
             squeal_hz: squeal.map(|c| c.frequency_hz),
             squeal_db: squeal.map(|c| c.level_db),
             admittance_s: report.electrodes.first().map(|e| e.admittance_s),

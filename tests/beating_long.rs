@@ -13,7 +13,7 @@
 //! 120 rpm beats with depth 0.45 at 405 Hz.
 //! About a minute: ignored by default, run in CI's long step.
 
-mod steady_common;
+use crate::steady_common;
 
 use steady_common::*;
 use usm::analysis::Report;

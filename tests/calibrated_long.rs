@@ -15,7 +15,7 @@
 //! seed's Fig. 4.12; below the speed branch's turning point the rig only
 //! brakes. About 15 min: ignored by default, run in CI's long step.
 
-mod steady_common;
+use crate::steady_common;
 
 use steady_common::*;
 use usm::model::Model;

@@ -1,7 +1,7 @@
 //! No heap allocation per evaluation once the buffers have their working
 //! size (counting global allocator; only the test's own thread counts, so
 //! the test harness's threads cannot make it fail).
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -1,5 +1,5 @@
 //! Coulomb friction with stick and slip on a pure travelling wave.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::SubzoneKind;
 use usm::friction::FrictionLaw;

@@ -1,7 +1,7 @@
 //! Elastic layer (theta = 0), rigid rotor at offset w0, pure travelling
 //! wave: eps = A cos(k x) - w0. Zones, normal resultant and the axial offset
 //! against closed forms.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{solve_axial_offset, RigidRotorProblem};
 use usm::friction::FrictionLaw;

@@ -1,7 +1,7 @@
 //! Power identity: sum Q qdot + F_c c_dot = -(slip loss + viscous losses)
 //! for random admissible fields (several harmonics, flexible rotor on its
 //! own basis, qdot = -v_w dq/dx) and each friction law.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{travelling_rate, ContactOptions, ContactSolver};
 use usm::friction::FrictionLaw;

@@ -1,7 +1,7 @@
 //! Pure-slip law in the shear-rigid limit: tau = mu p sign(V0), the zones
 //! split into driving and braking parts where V0 = 0; the tangential
 //! resultant against the closed-form integral of mu |p| with those signs.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::SubzoneKind;
 use usm::friction::FrictionLaw;

@@ -1,7 +1,7 @@
 //! Smoothed friction law: the collocation with defect control converges to
 //! a tight-tolerance reference, and the law's stresses satisfy the layer
 //! equation tau = p mu(g) at sampled points.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{ContactOptions, ContactSolver, LayerState};
 use usm::friction::{smoothed_coefficient, FrictionLaw};

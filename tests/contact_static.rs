@@ -1,5 +1,5 @@
 //! Full contact under a static preload: uniform pressure, no shear.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{indicators, LayerState, SubzoneKind};
 use usm::friction::FrictionLaw;

@@ -1,7 +1,7 @@
 //! Library entry points for `usm contact`: speed sweep of a pure travelling
 //! wave at a prescribed preload, and the benchmark (ignored; run with
 //! `cargo test --release --test contact_steady -- --ignored --nocapture`).
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{
     bench_contact, speed_torque_sweep, AxialCondition, ContactOptions, TravellingWaveSetup,

@@ -1,7 +1,7 @@
 //! Mirror symmetry: reversing the wave (v_w -> -v_w), mirroring the fields
 //! (x -> -x) and reversing the rotor speed mirrors the zones and reverses
 //! the tangential force.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{travelling_rate, ContactSolution, SubzoneKind};
 use usm::friction::FrictionLaw;

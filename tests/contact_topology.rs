@@ -2,7 +2,7 @@
 //! two zones merge, a stick subzone vanishes. The signature changes exactly
 //! there, and the corresponding indicator (extrapolated from either side)
 //! reaches zero at the same parameter value.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::{
     indicator_labels, indicators, ContactSolution, IndicatorKind, IndicatorLabel, TopologySignature,

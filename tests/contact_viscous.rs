@@ -1,6 +1,6 @@
 //! Viscous layer (theta > 0): zone shift, pressure law at sampled points,
 //! downstream relaxation of the free layer.
-mod contact_common;
+use crate::contact_common;
 use contact_common::*;
 use usm::contact::LayerState;
 use usm::friction::FrictionLaw;

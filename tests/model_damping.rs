@@ -1,6 +1,6 @@
 //! `[damping]`: modal damping of the non-operating harmonics (issue #13).
 
-mod sim_common;
+use crate::sim_common;
 use sim_common::{active_scenario, assert_balance, options, out};
 
 use usm::model::{FourierBasis, Model};

@@ -20,7 +20,7 @@
 //! The last three run about four minutes in release: ignored by default
 //! (CI's long step).
 
-mod usm_cli;
+use crate::usm_cli;
 use usm_cli::usm;
 
 use std::path::PathBuf;

@@ -1,7 +1,7 @@
 //! Drive and schedules in the transient simulator: the band-limited square
 //! wave, the preload schedule and its work, schedule validation.
 
-mod sim_common;
+use crate::sim_common;
 use sim_common::{active_scenario, options, out};
 
 use std::f64::consts::PI;

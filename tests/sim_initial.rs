@@ -1,7 +1,7 @@
 //! `[initial]` (seeded and explicit perturbations) and `[imperfection]`
 //! (frequency split of the operating pair, electrode phase error).
 
-mod sim_common;
+use crate::sim_common;
 
 use std::process::Command;
 

@@ -1,7 +1,7 @@
 //! A run is never silently inaccurate or runaway: the balance bound, --strict,
 //! runaway limits, and inputs outside the model's validity.
 
-mod sim_common;
+use crate::sim_common;
 
 use std::process::Command;
 

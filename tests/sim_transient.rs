@@ -2,7 +2,7 @@
 //! Runs are short (a few excitation periods) to keep the suite fast; longer
 //! physics runs are `#[ignore]`d and run in CI's separate long step.
 
-mod sim_common;
+use crate::sim_common;
 use sim_common::{active_scenario, assert_balance, options, out};
 
 use usm::integrate::{Integrator, Method, Settings};

@@ -1,6 +1,6 @@
 //! Warm starts: a run continued from a checkpoint is the uninterrupted run.
 
-mod sim_common;
+use crate::sim_common;
 
 use std::ops::ControlFlow;
 use std::path::Path;

@@ -10,7 +10,7 @@
 //! 400 V holds there too. About 3 min: ignored by default, run in CI's long
 //! step.
 
-mod steady_common;
+use crate::steady_common;
 
 use steady_common::*;
 use usm::model::Model;

@@ -1,7 +1,7 @@
 //! Steady states with contact on the usr60 operation scenario (48 kHz, 400 V,
 //! smoothed friction), rotor held at 50 rpm (the dragging quadrant there).
 
-mod steady_common;
+use crate::steady_common;
 
 use steady_common::*;
 use usm::contact::{ContactInputs, ContactSolver};

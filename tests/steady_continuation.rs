@@ -1,6 +1,6 @@
 //! Continuation on the usr60 operation scenario (400 V, 0.1 N m load).
 
-mod steady_common;
+use crate::steady_common;
 
 use steady_common::*;
 use usm::steady::continuation::{ContinuationOptions, Parameter, TURNING_TOLERANCE};

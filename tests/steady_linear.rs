@@ -5,7 +5,7 @@
 //! (`V_b cos(Omega t + dphi)`), and the electrode current
 //! `I = i Omega (C V + f . Q)` (full ring: divided by the ring fraction).
 
-mod steady_common;
+use crate::steady_common;
 
 use nalgebra::{Complex, DMatrix, DVector};
 use steady_common::*;

@@ -18,7 +18,7 @@
 //! * The same motor on one wavelength (no harmonic below the operating
 //!   one) is stable, as its transient, which settles, shows.
 
-mod steady_common;
+use crate::steady_common;
 
 use nalgebra::Complex;
 use steady_common::*;

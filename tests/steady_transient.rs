@@ -18,7 +18,7 @@
 //! `2 v_128 - v_64` within 0.25 % (a quarter of the 1 %: the first-order
 //! error at 128 points is 0.87 %). About a minute: ignored by default.
 
-mod steady_common;
+use crate::steady_common;
 
 use steady_common::*;
 use usm::analysis::{analyze, AnalysisOptions, Report};

@@ -3,7 +3,7 @@
 //! is monotone and mirrors with the drive phase, Slurm scripts and
 //! `--collect`, `--bench`, and input errors name the field.
 
-mod usm_cli;
+use crate::usm_cli;
 use usm_cli::usm;
 
 use std::path::{Path, PathBuf};

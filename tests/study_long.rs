@@ -35,7 +35,7 @@
 //! 196.72 rpm (128), Richardson 187.54 against the steady 187.57 rpm
 //! (-0.015 %): the error halves with the spacing.
 
-mod usm_cli;
+use crate::usm_cli;
 use usm_cli::usm;
 
 use std::path::{Path, PathBuf};

@@ -1,6 +1,7 @@
 //! Library entry points for `usm contact`: speed sweep of a pure travelling
 //! wave at a prescribed preload, and the benchmark (ignored; run with
-//! `cargo test --release --test contact_steady -- --ignored --nocapture`).
+//! `cargo test --release --test suite contact_steady:: -- --ignored
+//! --nocapture`).
 use crate::contact_common;
 use contact_common::*;
 use usm::contact::{

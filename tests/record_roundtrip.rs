@@ -458,7 +458,7 @@ fn bad_paths_give_errors_naming_the_path() {
 }
 
 /// Release-mode write throughput; run with
-/// `cargo test --release --test record_roundtrip -- --ignored --nocapture`.
+/// `cargo test --release --test suite record_roundtrip:: -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn write_throughput() {

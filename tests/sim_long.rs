@@ -1,4 +1,4 @@
-//! Long physics runs (minutes): `cargo test --release --test sim_long -- --ignored`.
+//! Long physics runs (minutes): `cargo test --release --test long sim_long:: -- --ignored`.
 //! CI runs them in a separate step after the default suite.
 
 use usm::model::Model;

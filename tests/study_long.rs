@@ -1,5 +1,6 @@
 //! Long `usm study` runs (issue #11), ignored by default (`cargo test
-//! --release --test study_long -- --ignored`, about 6 minutes of one core):
+//! --release --test long study_long:: -- --ignored`, about 6 minutes of one
+//! core):
 //!
 //! - the settled speed-torque cycle of the usr60 preset (smoothed law,
 //!   41 kHz, 400 V, speed mode, `protocol = "speed_cycle"`) through the

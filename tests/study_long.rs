@@ -1,5 +1,6 @@
 //! Long `usm study` runs (issue #11), ignored by default (`cargo test
-//! --release --test study_long -- --ignored`, about 6 minutes of one core):
+//! --release --test long study_long:: -- --ignored`, about 6 minutes of one
+//! core):
 //!
 //! - the settled speed-torque cycle of the usr60 preset (smoothed law,
 //!   41 kHz, 400 V, speed mode, `protocol = "speed_cycle"`) through the
@@ -35,7 +36,7 @@
 //! 196.72 rpm (128), Richardson 187.54 against the steady 187.57 rpm
 //! (-0.015 %): the error halves with the spacing.
 
-mod usm_cli;
+use crate::usm_cli;
 use usm_cli::usm;
 
 use std::path::{Path, PathBuf};

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# CI step (issue #11): a 4-point transient study as a Slurm job array on a
+# CI step: a 4-point transient study as a Slurm job array on a
 # single-node cluster started here (root, no systemd), collected and compared
 # bit for bit with the same study run locally.
 set -euo pipefail

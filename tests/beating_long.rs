@@ -1,4 +1,4 @@
-//! Beating in the dragging quadrant (issue #13, item 4): the steady
+//! Beating in the dragging quadrant: the steady
 //! travelling state loses stability through an oscillatory mode of the
 //! operating wave's envelope at the no-load speed, and the transient
 //! settles on a sustained modulation, the two side peaks of seed Figs. 4.34

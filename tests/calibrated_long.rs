@@ -1,4 +1,4 @@
-//! The recalibrated rig (issue #13, item 3): `usr60-operation`, the
+//! The recalibrated rig: `usr60-operation`, the
 //! seed's rig (120 V rms, 150 N) with the contact stiffness of the rough
 //! interface (1/30 of the layer's bulk value; docs/squeal.md, "The contact
 //! stiffness of a rough interface"). Against the measured motor (seed

@@ -54,7 +54,13 @@ fn history_hits(line: &str) -> Vec<String> {
     let lower = line.to_ascii_lowercase();
     let bytes = lower.as_bytes();
     let mut hits = Vec::new();
-    for phrase in ["work period", "on a branch"] {
+    // Branch status (a git branch, not a solution branch).
+    for phrase in [
+        "work period",
+        "on its branch",
+        "on the branch `",
+        "not on main",
+    ] {
         if lower.contains(phrase) {
             hits.push(format!("\"{phrase}\""));
         }
@@ -144,7 +150,9 @@ fn the_history_check_finds_what_it_must() {
         "issue 12 says",
         "issue #11's target",
         "a work period",
-        "the fix waits on a branch",
+        "the fix waits on its branch",
+        "kept on the branch `fix-x`",
+        "the fix is not on main",
     ] {
         assert!(!history_hits(line).is_empty(), "missed: {line}");
     }
@@ -159,6 +167,7 @@ fn the_history_check_finds_what_it_must() {
         "[link](#anchor)",
         "the session's state",
         "an issue with 3 parts",
+        "on a branch without folds",
         "r#\"raw\"#",
     ] {
         assert!(

@@ -1,4 +1,4 @@
-//! `[damping]`: modal damping of the non-operating harmonics (issue #13).
+//! `[damping]`: modal damping of the non-operating harmonics.
 
 use crate::sim_common;
 use sim_common::{active_scenario, assert_balance, options, out};

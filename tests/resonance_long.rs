@@ -7,7 +7,7 @@
 //!   decay times `Q / (pi f)`), the transient's fundamental admittance of
 //!   electrode A equals the frequency-domain admittance of `usm modes`
 //!   block (e) (`stator_admittance`), magnitude and phase.
-//! - Issue #11: the resonance sweep of the free stator at low voltage
+//! - The resonance sweep of the free stator at low voltage
 //!   (5 V) peaks at the resonance `usm modes` gives, within 0.5 %, on the
 //!   way down and on the way up; the linear stator has no jumps, and the
 //!   settling lag puts the down path's peak below the up path's.
@@ -350,7 +350,7 @@ fn run_three_preloads(name: &str, sub: &str) -> Value {
     s
 }
 
-/// Issue #11, seed Fig. 4.16: the stator amplitude the rotor needs to
+/// Seed Fig. 4.16: the stator amplitude the rotor needs to
 /// start (`study-start-threshold.toml`: 100, 150, 250 N; 170 V, Coulomb,
 /// no load, 48 -> 45.5 -> 48 kHz in 250 Hz steps).
 ///

@@ -601,7 +601,7 @@ fn preload_ramp_at_rest_settles_at_the_new_preload() {
     assert!(l10 < l05);
 }
 
-/// Issue #12: a voltage step (`ramp_s = 0`) on the motor at rest. The
+/// A voltage step (`ramp_s = 0`) on the motor at rest. The
 /// clamped capacitance takes its charge `C dV` at the step; at the
 /// terminals that work is exactly the capacitor energy's jump
 /// `V^T C V / 2` (the source's internal loss `C dV^2 / 2` lies outside the

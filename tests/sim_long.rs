@@ -38,7 +38,7 @@ fn mean_speed(samples: &[(f64, f64)], t0: f64, t1: f64) -> f64 {
 }
 
 /// The 400 V start-up on the smooth interface these tests were written on
-/// (`usm run`'s default until session 14).
+/// (`scenarios/usr60-startup.toml`).
 fn startup_400v() -> Scenario {
     Scenario::from_toml_str(
         include_str!("../scenarios/usr60-startup.toml"),
@@ -250,7 +250,7 @@ fn topology_change_is_located_where_the_contact_opens() {
     );
 }
 
-/// Issue #12: the dragging quadrant at 360 rpm with every non-operating
+/// The dragging quadrant at 360 rpm with every non-operating
 /// harmonic seeded at 1 nm, through the parasitic pair's growth and the
 /// contact's zone changes (hundreds of topology events), at the default 192
 /// layer points: the energy balance stays below 1e-6 of the energy supplied
@@ -300,7 +300,7 @@ fn assert_balance_of_supplied(path: &std::path::Path, tolerance: f64) {
     );
 }
 
-/// Issue #12: the shipped standing-wave scenario (3 ms, about 1,200
+/// The shipped standing-wave scenario (3 ms, about 1,200
 /// topology events as the zones split and merge at the nodes) closes its
 /// balance to 1e-7 of the energy supplied at every sample.
 #[test]

@@ -477,7 +477,7 @@ fn switched_coulomb_agrees_with_the_continuous_clamp() {
 }
 
 /// For a pure forward travelling wave w_s = A cos(k x - Omega t) on the
-/// The bounded exit release (issue #12): the normal layer energy's rate,
+/// The bounded exit release: the normal layer energy's rate,
 /// by central differences along the trajectory, equals the elastic power
 /// into the zones minus the energy carried out across the viscous exit
 /// edges at their speeds (Leibniz's rule over moving zones), to the
@@ -702,7 +702,7 @@ fn every_shipped_scenario_runs_and_reads_back() {
     }
 }
 
-/// The ledger of a harmonic (`output.harmonic_powers`, issue #13): the
+/// The ledger of a harmonic (`output.harmonic_powers`): the
 /// powers the contact's normal elastic and viscous pressure, its tangential
 /// stress and the damping feed into harmonic `j` of each body add up to the
 /// rate of that harmonic's modal energy `(m v^2 + k q^2) / 2` (diagonal

@@ -1,4 +1,4 @@
-//! Squeal near resonance (issue #13): at the seed's rig (`usr60-rig`: 120 V
+//! Squeal near resonance: at the seed's rig (`usr60-rig`: 120 V
 //! rms, 150 N) loaded with 0.1 N m, a drive 100 Hz above the loaded
 //! resonance (the fold a sweep down jumps from) makes a harmonic grow, in
 //! the Floquet analysis and in the transient started on that steady state.

@@ -1,4 +1,4 @@
-//! Long `usm study` runs (issue #11), ignored by default (`cargo test
+//! Long `usm study` runs, ignored by default (`cargo test
 //! --release --test long study_long:: -- --ignored`, about 6 minutes of one
 //! core):
 //!
@@ -217,7 +217,7 @@ fn mirrored(t: &toml::Table) -> toml::Table {
 /// remainder only (asserted below).
 const CYCLE_TIMES: &str = "start_s = 5e-3\nsettle_s = 3e-3\naverage_s = 5e-4\n";
 
-/// Item 1 of issue #11's tests.
+/// The settled speed cycle of `usm study`'s `speed_cycle` protocol.
 #[test]
 #[ignore]
 fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {

@@ -5,7 +5,7 @@ use crate::model::Model;
 use crate::scenario::{FrictionLawName, IntegrationMethod, Scenario};
 use crate::sim::RunSummary;
 
-/// Issue #8's targets (motor ms per wall second, both laws; ratio to the
+/// The benchmark's targets (motor ms per wall second, both laws; ratio to the
 /// scheme of usm 0.1-0.3; peak memory).
 pub const TARGET_MS_PER_S: f64 = 2.0;
 pub const TARGET_RATIO: f64 = 50.0;
@@ -174,7 +174,7 @@ pub fn deviation(a: f64, b: f64) -> f64 {
 }
 
 /// The comparison block: throughputs, ratio, deviations of the window
-/// means, and the targets of issue #8 met or missed.
+/// means, and the benchmark's targets met or missed.
 pub fn compare(reference: &BenchRun, candidate: &BenchRun) -> String {
     let ratio = candidate.ms_per_wall_s() / reference.ms_per_wall_s();
     let mut out = String::new();

@@ -47,7 +47,7 @@ pub(super) struct StudyArgs {
     quiet: bool,
 }
 
-/// Issue #11: a 4-point transient study on 2 cores at least this much
+/// The study benchmark's target: a 4-point transient study on 2 cores at least this much
 /// faster than with `--jobs 1`.
 pub const TARGET_SPEEDUP_2_JOBS: f64 = 1.8;
 

@@ -494,7 +494,7 @@ impl<'m> MotorSystem<'m> {
 
     /// Power into each harmonic of the stator and rotor at `(t, y)`, by the
     /// contact's parts and the damping, and the harmonic's own energy: the
-    /// ledger of a growing harmonic (issue #13). Harmonic `j`'s entries sum
+    /// ledger of a growing harmonic. Harmonic `j`'s entries sum
     /// its cos and sin coordinates; the energy is `(m v^2 + k q^2) / 2` with
     /// the uncoupled diagonal matrices (the uniform ring's).
     pub fn harmonic_powers(&mut self, t: f64, y: &[f64]) -> HarmonicPowers {

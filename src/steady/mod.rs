@@ -1,4 +1,4 @@
-//! The steady travelling state in the frame of the wave (issue #10).
+//! The steady travelling state in the frame of the wave.
 //!
 //! # Formulation (SI, model strip of length `L = n_waves * wavelength`)
 //! With two sinusoidal electrodes driven at `V_A = V sin(Omega t)`,

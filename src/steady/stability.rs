@@ -1,4 +1,4 @@
-//! Linear stability of a steady travelling state (issue #10, item 3):
+//! Linear stability of a steady travelling state:
 //! Floquet multipliers of the transient's material-point model about it.
 //!
 //! # Why a map, not a Jacobian

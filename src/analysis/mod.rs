@@ -545,17 +545,16 @@ fn db(ratio: f64) -> f64 {
     20.0 * ratio.max(1e-300).log10()
 }
 
-/// The drive's multiples are told apart within this many spectral
-/// resolutions (the Hann window's main lobe is 2 resolutions wide on each side),
-/// or within 1e-3 of the drive where the window is long.
-const HARMONIC_TOLERANCE_RESOLUTIONS: f64 = 2.5;
+/// Peaks below this many resolutions lie in the window's main lobe about
+/// zero frequency (Hann: two resolutions on each side) and are not reported.
+const LOWEST_PEAK_RESOLUTIONS: f64 = 2.5;
 
 /// Peaks of `s` above `threshold_db` re `main`, away from zero frequency.
 fn sourced_peaks(source: &str, s: &Spectrum, main: f64, threshold_db: f64) -> Vec<SourcedPeak> {
     let resolution_hz = s.resolution_hz();
     s.peaks(
         main * 10f64.powf(threshold_db / 20.0),
-        HARMONIC_TOLERANCE_RESOLUTIONS * resolution_hz,
+        LOWEST_PEAK_RESOLUTIONS * resolution_hz,
     )
     .into_iter()
     .map(|p| SourcedPeak {
@@ -577,8 +576,10 @@ struct DriveBand {
 }
 
 /// Classifies a frequency against the drive and the beat `fb`: `(class, n,
-/// k)`. A harmonic lies within the harmonic tolerance of `n f` for a drive
-/// frequency `f` the window holds (n >= 1); a side band within one
+/// k)`. A harmonic lies within one resolution (or 1e-3 of the drive) of
+/// `n f` for a drive frequency `f` the window holds (n >= 1): a refined
+/// peak of a steady tone lies far closer than that, and a beat's first side
+/// bands may lie within two resolutions of the carrier. A side band within one
 /// resolution of `n f0 + k fb` (`f0` the mean drive) with `0 < |k| fb < f0 / 2`
 /// (so the combs of neighbouring multiples do not overlap; the chain rule of
 /// [`spectral_components`] then keeps only orders reached from the carrier);
@@ -591,7 +592,7 @@ fn classify(
 ) -> (ComponentClass, u32, Option<i32>) {
     let f0 = drive.mean_hz;
     let n = (f / f0).round().max(0.0);
-    let harmonic_tol = (HARMONIC_TOLERANCE_RESOLUTIONS * resolution_hz).max(1e-3 * f0);
+    let harmonic_tol = resolution_hz.max(1e-3 * f0);
     let lowest = ((f - harmonic_tol) / drive.max_hz).floor().max(1.0) as u64;
     let highest = ((f + harmonic_tol) / drive.min_hz).ceil().max(0.0) as u64;
     let on_a_multiple = (lowest..=highest).any(|m| {
@@ -1373,14 +1374,8 @@ impl Report {
             "  current phase deviation {:.3} deg (4.11)",
             self.current_phase_deviation_deg
         );
-        for c in &self.beating.side_peaks {
-            let _ = writeln!(
-                s,
-                "  side peak          {:.3} kHz at {:.1} dB of the main peak",
-                c.frequency_hz * 1e-3,
-                c.level_db
-            );
-        }
+        // The beat's side peaks are printed once, as the side bands of the
+        // verdict (the report keeps them in `beating.side_peaks`).
         let _ = writeln!(
             s,
             "harmonics (amplitude per period: first, last, max; window rate)"

@@ -54,9 +54,18 @@ fn history_hits(line: &str) -> Vec<String> {
     let lower = line.to_ascii_lowercase();
     let bytes = lower.as_bytes();
     let mut hits = Vec::new();
-    for phrase in ["work period", "on a branch"] {
-        if lower.contains(phrase) {
-            hits.push(format!("\"{phrase}\""));
+    if lower.contains("work period") {
+        hits.push("\"work period\"".to_string());
+    }
+    // "on a branch" as branch status; a solution branch ("on a branch
+    // without folds", "of the resonance curve") is physics.
+    for (pos, _) in lower.match_indices("on a branch") {
+        let rest = lower[pos + "on a branch".len()..].trim_start();
+        let physics = ["without", "with ", "of ", "that", "where", "whose"]
+            .iter()
+            .any(|w| rest.starts_with(w));
+        if !physics {
+            hits.push("\"on a branch\"".to_string());
         }
     }
     // "session 14", "sessions 1-3", "issue 13", "issue #13".
@@ -83,7 +92,11 @@ fn history_hits(line: &str) -> Vec<String> {
                 i += 1;
             }
             if i < bytes.len() && bytes[i].is_ascii_digit() {
-                hits.push(format!("\"{}\"", &line[start..=i]));
+                let mut end = i;
+                while end < bytes.len() && bytes[end].is_ascii_digit() {
+                    end += 1;
+                }
+                hits.push(format!("\"{}\"", &line[start..end]));
             }
         }
     }
@@ -104,6 +117,9 @@ fn history_hits(line: &str) -> Vec<String> {
         let after = if end < bytes.len() { bytes[end] } else { b' ' };
         if is_word_byte(after) {
             continue; // a hex colour or an identifier (`#1f77b4`, `#3a`)
+        }
+        if lower[..start].trim_end().ends_with("issue") {
+            continue; // reported above as "issue #N"
         }
         let digits = end - start - 1;
         if digits == 3 || digits == 6 || digits == 8 {
@@ -158,6 +174,7 @@ fn the_history_check_finds_what_it_must() {
         "&#38;",
         "[link](#anchor)",
         "the session's state",
+        "On a branch without folds the cycle has no history",
         "an issue with 3 parts",
         "r#\"raw\"#",
     ] {

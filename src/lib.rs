@@ -28,8 +28,9 @@
 //! # Example
 //!
 //! Build the preset motor from the default scenario (the calibrated USR60
-//! rig: 170 V, 150 N), run a short transient from rest to an MCAP file, and
-//! solve the steady state the scenario's drive ends in:
+//! rig: 170 V, 150 N) on one wavelength, run a short transient from rest to
+//! an MCAP file, and solve the steady state the scenario's drive ends in
+//! (125.3 rpm):
 //!
 //! ```
 //! use usm::model::Model;
@@ -37,7 +38,11 @@
 //! use usm::sim::{run, RunOptions};
 //! use usm::steady::{OperatingPoint, SteadyOptions, SteadySolver};
 //!
-//! let scenario = Scenario::default_run(); // scenarios/usr60-rig-startup.toml
+//! let mut scenario = Scenario::default_run(); // scenarios/usr60-rig-startup.toml
+//! // One of the ring's nine waves with the harmonics stationary on three:
+//! // the same steady state as the three-wave model, at a fraction of the cost.
+//! scenario.model.harmonics /= scenario.model.n_waves;
+//! scenario.model.n_waves = 1;
 //! let model = Model::build(&scenario).unwrap();
 //! println!("free stator's operating mode: {:.0} Hz", model.operating_mode_hz());
 //!
@@ -55,7 +60,7 @@
 //! let point = OperatingPoint::from_scenario(&scenario);
 //! let state = solver.solve_swept_down(&point, 5e3).unwrap();
 //! println!("steady no-load speed: {:.1} rpm", state.report.speed_rpm);
-//! assert!(state.report.speed_rpm > 100.0);
+//! assert!((state.report.speed_rpm - 125.3).abs() < 1.0);
 //! # std::fs::remove_file(&file).ok();
 //! ```
 pub mod analysis;

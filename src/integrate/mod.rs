@@ -275,7 +275,7 @@ pub enum Method {
     /// Dormand-Prince 8(5,3), 7th-order dense output, 12 rhs evaluations per
     /// step plus 3 when the dense output is needed.
     Dop853,
-    /// Additive (IMEX) Kennedy-Carpenter ARK5(4)8L[2]SA: explicit for every
+    /// Additive (IMEX) Kennedy-Carpenter ARK5(4)8L\[2\]SA: explicit for every
     /// component but [`OdeSystem::implicit_components`], which take the
     /// L-stable ESDIRK part (diagonally implicit, solved by the system);
     /// 8 stages (7 rhs per step plus the derivative at the new point),

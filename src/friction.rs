@@ -36,7 +36,7 @@ pub enum FrictionLaw {
     /// Seed law 1, "pure slip": `tau = mu p sign(V0)` with `V0` the relative
     /// speed of the two surfaces WITHOUT the layer's shear rate. With the shear
     /// rate inside the sign the law is implicit and its only solution is
-    /// Coulomb itself (see model notes, Section 1).
+    /// Coulomb itself (docs/model.md, "Corrections to the printed equations": the slip law).
     Slip {
         /// Coefficient (dimensionless), `>= 0`.
         mu: f64,

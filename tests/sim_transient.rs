@@ -36,7 +36,7 @@ fn energy_balance_closes_for_each_friction_law() {
         // The contact slipped (the balance then includes the friction work).
         // Coulomb and smoothed dissipate; the `slip` law takes its sign from the
         // surfaces' speed without the layer's shear rate, so its work on the true
-        // slip speed can have either sign (model notes 1): only non-zero is asserted.
+        // slip speed can have either sign (docs/model.md, the slip law): only non-zero is asserted.
         let slip: f64 = energy.last().unwrap().1["slip_j"].as_f64().unwrap();
         if law == FrictionLawName::Slip {
             assert!(

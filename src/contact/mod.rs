@@ -177,7 +177,7 @@ impl ContactParameters {
         Ok(())
     }
 
-    /// USR60-like reference values (model notes, brief): `s = 1.98 mm`,
+    /// USR60-like reference values (docs/model.md, "Strip width, radius, inertia"): `s = 1.98 mm`,
     /// `k_N = 4.04e13`, `k_T = 1.15e13 N/m^3`, `theta = 0.4 us`, `a = 3 mm`,
     /// `b = 1.6 mm`, Coulomb `mu = 0.2`.
     pub fn usr60_reference() -> Self {

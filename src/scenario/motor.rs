@@ -164,7 +164,7 @@ motor_parameters! {
     layer_relaxation_time_s: "s" = 4.0e-7, NonNegative,
         "seed Table 2.2, theta_rc (loss tangent theta*Omega = 0.1 at 40 kHz, eq. 2.76)";
     stator_foundation_stiffness_n_m3: "N/m^3" = 1.0e6, Positive,
-        "seed Table 2.2 prints k_s = 1e6 N/m; it enters per area (model notes 4), so 1e6 N/m^3";
+        "seed Table 2.2 prints k_s = 1e6 N/m; it enters per area (docs/model.md, per-area foundations), so 1e6 N/m^3";
     rotor_foundation_stiffness_n_m3: "N/m^3" = 1.0e6, NonNegative,
         "seed Table 2.2 prints k_r = 1e6 N/m; used per area, 1e6 N/m^3 (disc spring)";
     rotor_foundation_damping_ns_m3: "N s/m^3" = 2.0e2, NonNegative,

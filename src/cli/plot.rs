@@ -235,6 +235,20 @@ pub(crate) type Chart<'a, DB> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
+/// The font family every figure's text names: the SVG's `font-family`, and
+/// for PNG the bundled DejaVu Sans (assets/fonts, no system font needed).
+pub(crate) const FONT: &str = "sans-serif";
+
+/// Registers the bundled font under [`FONT`], once per process.
+pub(crate) fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let bytes = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+        let parsed = plotters::style::register_font(FONT, FontStyle::Normal, bytes).is_ok();
+        assert!(parsed, "the bundled font parses");
+    });
+}
+
 pub(crate) fn chart_frame<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
@@ -246,10 +260,11 @@ pub(crate) fn chart_frame<'a, DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
+    register_font();
     let (xs, ys) = padded_ranges(points, x_pad);
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 20))
+        .caption(title, (FONT, 20))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(70)

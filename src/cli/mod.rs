@@ -1,6 +1,7 @@
 //! Command-line interface (`usm ...`). Input errors print one line and exit 2.
 
 pub mod bench;
+mod labels;
 pub mod plot;
 mod steady;
 mod study;

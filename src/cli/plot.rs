@@ -2,25 +2,29 @@
 
 use std::path::{Path, PathBuf};
 
+use plotters::drawing::DrawingAreaErrorKind;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::record::read_messages;
 
-/// Draws one figure into `STEM.svg` and `STEM.png` (900 x 480): `$draw` is
-/// evaluated with `$root` bound to each backend's drawing area and returns
-/// a `Result`; a failure becomes a `CliError::Runtime` naming the file.
-/// Evaluates to the two paths.
+/// Draws one figure into `STEM.svg` and `STEM.png` of `$size` pixels
+/// (see [`Legend::canvas`]): `$draw` is evaluated with `$root` bound to each
+/// backend's drawing area and returns a `Result`; a failure becomes a
+/// `CliError::Runtime` naming the file. Evaluates to the two paths.
 macro_rules! svg_and_png {
-    ($stem:expr, |$root:ident| $draw:expr) => {{
+    ($stem:expr, $size:expr, |$root:ident| $draw:expr) => {{
         let stem: &std::path::Path = $stem;
+        let size: (u32, u32) = $size;
         let mut written: Vec<std::path::PathBuf> = Vec::with_capacity(2);
         for ext in ["svg", "png"] {
             let path = std::path::PathBuf::from(format!("{}.{ext}", stem.display()));
             let r = if ext == "svg" {
-                let $root = SVGBackend::new(&path, (900, 480)).into_drawing_area();
+                let $root = SVGBackend::new(&path, size).into_drawing_area();
                 $draw
             } else {
-                let $root = BitMapBackend::new(&path, (900, 480)).into_drawing_area();
+                let $root = BitMapBackend::new(&path, size).into_drawing_area();
                 $draw
             };
             r.map_err(|e| {
@@ -86,7 +90,7 @@ fn analysis_figures(file: &Path) -> Result<Vec<Figure>, String> {
         .filter(|h| h.body == "stator")
         .map(|h| {
             (
-                format!("stator {}", h.harmonic),
+                format!("harmonic {}", h.harmonic),
                 ms.iter()
                     .zip(&h.per_period_m)
                     .filter(|(_, a)| **a > 0.0)
@@ -100,21 +104,21 @@ fn analysis_figures(file: &Path) -> Result<Vec<Figure>, String> {
             file: "spectra.svg",
             title: "Spectra (Hann window, dB re each signal's peak at the excitation)",
             x_label: "frequency [kHz]",
-            y_label: "dB",
+            y_label: "level [dB]",
             series: spectra,
         },
         Figure {
             file: "envelope.svg",
             title: "Operating-mode envelope per excitation period",
             x_label: TIME,
-            y_label: "um",
+            y_label: "operating amplitude [µm]",
             series: envelope,
         },
         Figure {
             file: "harmonics.svg",
             title: "Stator harmonic amplitudes per excitation period",
             x_label: TIME,
-            y_label: "log10 amplitude [m]",
+            y_label: "log10 of the amplitude [m]",
             series: harmonics,
         },
     ])
@@ -128,9 +132,9 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
             file: "speed.svg",
             title: "Rotor speed",
             x_label: TIME,
-            y_label: "rpm",
+            y_label: "speed [rpm]",
             series: vec![(
-                "speed".into(),
+                "rotor speed".into(),
                 series(file, "/rotor/state", "speed_rpm", 1.0)?,
             )],
         },
@@ -138,7 +142,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
             file: "torque.svg",
             title: "Contact torque (full ring)",
             x_label: TIME,
-            y_label: "N m",
+            y_label: "torque [N m]",
             series: vec![
                 (
                     "contact torque".into(),
@@ -154,7 +158,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
             file: "stator.svg",
             title: "Stator operating pair",
             x_label: TIME,
-            y_label: "um",
+            y_label: "displacement [µm]",
             series: vec![
                 (
                     "cos mode".into(),
@@ -165,7 +169,7 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
                     series(file, "/stator/modes", "operating_sin_m", 1e6)?,
                 ),
                 (
-                    "amplitude".into(),
+                    "operating amplitude".into(),
                     series(file, "/stator/modes", "operating_amplitude_m", 1e6)?,
                 ),
             ],
@@ -174,30 +178,30 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
             file: "currents.svg",
             title: "Electrode currents",
             x_label: TIME,
-            y_label: "A",
+            y_label: "current [A]",
             series: vec![
                 (
-                    "I_A".into(),
+                    "electrode A".into(),
                     series(file, "/electrical", "current_a_a", 1.0)?,
                 ),
                 (
-                    "I_B".into(),
+                    "electrode B".into(),
                     series(file, "/electrical", "current_b_a", 1.0)?,
                 ),
             ],
         },
         Figure {
             file: "contact.svg",
-            title: "Contact fraction",
+            title: "Contact and stick fractions of the modelled length",
             x_label: TIME,
-            y_label: "1",
+            y_label: "fraction",
             series: vec![
                 (
-                    "contact".into(),
+                    "in contact".into(),
                     series(file, "/contact", "contact_fraction", 1.0)?,
                 ),
                 (
-                    "stick".into(),
+                    "sticking".into(),
                     series(file, "/contact", "stick_fraction", 1.0)?,
                 ),
             ],
@@ -212,14 +216,21 @@ pub fn plot_run(file: &Path, dir: &Path) -> Result<Vec<PathBuf>, String> {
     }
     let mut written = Vec::new();
     for fig in &figures {
+        let legend = fig.legend();
+        let size = legend.canvas((900, 420));
         let out = dir.join(fig.file);
-        draw(SVGBackend::new(&out, (900, 420)).into_drawing_area(), fig)
-            .map_err(|e| format!("cannot draw {}: {e}", out.display()))?;
+        draw(
+            SVGBackend::new(&out, size).into_drawing_area(),
+            fig,
+            &legend,
+        )
+        .map_err(|e| format!("cannot draw {}: {e}", out.display()))?;
         written.push(out.clone());
         let png = out.with_extension("png");
         draw(
-            BitMapBackend::new(&png, (900, 420)).into_drawing_area(),
+            BitMapBackend::new(&png, size).into_drawing_area(),
             fig,
+            &legend,
         )
         .map_err(|e| format!("cannot draw {}: {e}", png.display()))?;
         written.push(png);
@@ -249,13 +260,176 @@ pub(crate) fn register_font() {
     });
 }
 
+/// How a legend entry shows its series.
+#[derive(Clone, Copy)]
+pub(crate) enum Mark {
+    /// A short line, with a circle (radius, style) on its middle if given.
+    Line(LineStyle, Option<(u32, ShapeStyle)>),
+    /// A cross (reference points).
+    Cross(ShapeStyle),
+    /// A circle (radius, style).
+    Circle(u32, ShapeStyle),
+}
+
+/// A figure's legend, drawn in a box right of the plot so that it never
+/// covers data (plotters' own series labels are clipped to the plot).
+pub(crate) struct Legend {
+    entries: Vec<(String, Mark)>,
+    width: u32,
+}
+
+/// Legend text size, line pitch, sample width and box padding (px).
+const LEGEND_FONT: u32 = 14;
+const LEGEND_ROW: i32 = 20;
+const LEGEND_SAMPLE: i32 = 34;
+const LEGEND_PAD: i32 = 10;
+/// Between the plot's right edge and the legend box (px).
+const LEGEND_GAP: i32 = 14;
+
+fn legend_font() -> TextStyle<'static> {
+    TextStyle::from((FONT, LEGEND_FONT).into_font())
+}
+
+impl Legend {
+    /// Entries with an empty label are left out; none, no legend.
+    pub(crate) fn new(entries: Vec<(String, Mark)>) -> Self {
+        register_font();
+        let entries: Vec<(String, Mark)> =
+            entries.into_iter().filter(|(l, _)| !l.is_empty()).collect();
+        let font = (FONT, LEGEND_FONT).into_font();
+        let text = entries
+            .iter()
+            .map(|(l, _)| font.box_size(l).map_or(9 * l.len() as u32, |(w, _)| w))
+            .max();
+        let width = text.map_or(0, |t| {
+            t + (LEGEND_GAP + 4 * LEGEND_PAD + LEGEND_SAMPLE) as u32
+        });
+        Self { entries, width }
+    }
+
+    /// The canvas of a figure whose plot is `base` (width, height): widened by
+    /// the legend, heightened if its rows need it.
+    pub(crate) fn canvas(&self, (w, h): (u32, u32)) -> (u32, u32) {
+        let rows = (self.entries.len() as i32 * LEGEND_ROW + 2 * LEGEND_PAD + 80) as u32;
+        (w + self.width, h.max(rows))
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+        plot: (i32, i32),
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let (right, top) = plot;
+        let x0 = right + LEGEND_GAP;
+        let x1 = x0 + self.width as i32 - LEGEND_GAP - LEGEND_PAD;
+        let y1 = top + 2 * LEGEND_PAD + LEGEND_ROW * self.entries.len() as i32;
+        root.draw(&Rectangle::new([(x0, top), (x1, y1)], WHITE.filled()))?;
+        root.draw(&Rectangle::new(
+            [(x0, top), (x1, y1)],
+            RGBColor(160, 160, 160),
+        ))?;
+        let font = legend_font().pos(Pos::new(HPos::Left, VPos::Center));
+        for (k, (label, mark)) in self.entries.iter().enumerate() {
+            let y = top + LEGEND_PAD + LEGEND_ROW * k as i32 + LEGEND_ROW / 2;
+            let sx = x0 + LEGEND_PAD;
+            let mid = (sx + LEGEND_SAMPLE / 2, y);
+            match *mark {
+                Mark::Line(style, dot) => {
+                    style.draw_sample(root, (sx, y))?;
+                    if let Some((r, m)) = dot {
+                        root.draw(&Circle::new(mid, r, m))?;
+                    }
+                }
+                Mark::Cross(m) => root.draw(&Cross::new(mid, 5, m))?,
+                Mark::Circle(r, m) => root.draw(&Circle::new(mid, r, m))?,
+            }
+            root.draw(&Text::new(
+                label.as_str(),
+                (sx + LEGEND_SAMPLE + LEGEND_PAD, y),
+                font.clone(),
+            ))?;
+        }
+        Ok(())
+    }
+}
+
+/// Distinct line colours on white (Tableau 10).
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// Dash and gap (px) cycled past six lines, where colours alone blur.
+const DASHES: [Option<(u32, u32)>; 4] = [None, Some((12, 5)), Some((5, 4)), Some((2, 3))];
+
+/// How a line is drawn: colour, dash and gap (px; None solid), width.
+#[derive(Clone, Copy)]
+pub(crate) struct LineStyle {
+    pub color: RGBColor,
+    pub dash: Option<(u32, u32)>,
+    pub width: u32,
+}
+
+impl LineStyle {
+    /// Line `i` of `n`: its own colour, and when `n > 6` a dash pattern too.
+    pub(crate) fn nth(i: usize, n: usize, width: u32) -> Self {
+        Self {
+            color: PALETTE[i % PALETTE.len()],
+            dash: if n > 6 {
+                DASHES[i % DASHES.len()]
+            } else {
+                None
+            },
+            width,
+        }
+    }
+
+    fn shape(self) -> ShapeStyle {
+        self.color.stroke_width(self.width)
+    }
+
+    /// Draws the points as a line in this style.
+    pub(crate) fn draw<'a, DB: DrawingBackend + 'a>(
+        self,
+        chart: &mut Chart<'a, DB>,
+        points: &[(f64, f64)],
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let pts = points.iter().copied();
+        match self.dash {
+            None => chart.draw_series(LineSeries::new(pts, self.shape()))?,
+            Some((d, g)) => chart.draw_series(DashedLineSeries::new(pts, d, g, self.shape()))?,
+        };
+        Ok(())
+    }
+
+    /// The legend's short line from `(x, y)`.
+    fn draw_sample<DB: DrawingBackend>(
+        self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+        (x, y): (i32, i32),
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let ends = vec![(x, y), (x + LEGEND_SAMPLE, y)];
+        match self.dash {
+            None => root.draw(&PathElement::new(ends, self.shape())),
+            Some((d, g)) => root.draw(&DashedPathElement::new(ends, d, g, self.shape())),
+        }
+    }
+}
+
 pub(crate) fn chart_frame<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
+    (title, x_label, y_label): (&str, &str, &str),
     points: impl Iterator<Item = (f64, f64)>,
     x_pad: f64,
+    legend: &Legend,
 ) -> Result<Chart<'a, DB>, Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
@@ -266,32 +440,32 @@ where
     let mut chart = ChartBuilder::on(root)
         .caption(title, (FONT, 20))
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(70)
+        .margin_right(12 + legend.width)
+        .x_label_area_size(44)
+        .y_label_area_size(78)
         .build_cartesian_2d(xs, ys)?;
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 16))
         .draw()?;
     Ok(chart)
 }
 
-/// The legend box and the final present of a figure.
+/// The legend right of the plot and the final present of a figure.
 pub(crate) fn finish_chart<'a, DB: DrawingBackend + 'a>(
-    chart: &mut Chart<'a, DB>,
+    chart: &Chart<'a, DB>,
     root: &DrawingArea<DB, plotters::coord::Shift>,
-    legend: bool,
+    legend: &Legend,
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
 {
-    if legend {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+    if !legend.entries.is_empty() {
+        let (xs, ys) = chart.plotting_area().get_pixel_range();
+        legend.draw(root, (xs.end, ys.start))?;
     }
     root.present()?;
     Ok(())
@@ -330,28 +504,44 @@ pub(crate) fn padded_ranges(
     ((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
 }
 
+impl Figure {
+    fn styles(&self) -> impl Iterator<Item = LineStyle> + '_ {
+        let n = self.series.len();
+        (0..n).map(move |i| LineStyle::nth(i, n, 1))
+    }
+
+    /// A single series needs no legend: the title names it.
+    fn legend(&self) -> Legend {
+        if self.series.len() < 2 {
+            return Legend::new(Vec::new());
+        }
+        let names = self.series.iter().map(|(name, _)| name.clone());
+        Legend::new(
+            names
+                .zip(self.styles())
+                .map(|(l, s)| (l, Mark::Line(s, None)))
+                .collect(),
+        )
+    }
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     fig: &Figure,
+    legend: &Legend,
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
 {
     let mut chart = chart_frame(
         &root,
-        fig.title,
-        fig.x_label,
-        fig.y_label,
+        (fig.title, fig.x_label, fig.y_label),
         fig.series.iter().flat_map(|(_, s)| s.iter().copied()),
         0.0,
+        legend,
     )?;
-    let colours = [BLUE, RED, GREEN, MAGENTA, BLACK];
-    for (i, (name, s)) in fig.series.iter().enumerate() {
-        let c = colours[i % colours.len()];
-        chart
-            .draw_series(LineSeries::new(s.iter().copied(), c.stroke_width(1)))?
-            .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+    for ((_, s), style) in fig.series.iter().zip(fig.styles()) {
+        style.draw(&mut chart, s)?;
     }
-    finish_chart(&mut chart, &root, true)
+    finish_chart(&chart, &root, legend)
 }

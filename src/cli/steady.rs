@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use plotters::prelude::*;
 
-use super::plot::svg_and_png;
+use super::plot::{svg_and_png, Legend, LineStyle, Mark};
 use super::CliError;
 use crate::model::Model;
 use crate::scenario::Scenario;
@@ -849,7 +849,7 @@ fn plot_branch(
                 "characteristic-amplitude",
                 "Operating amplitude along the characteristic",
                 "speed [rpm]",
-                "amplitude [um]",
+                "operating amplitude [µm]",
                 pts.iter()
                     .map(|p| (p.report.speed_rpm, p.report.operating_amplitude_m * 1e6))
                     .collect(),
@@ -861,7 +861,7 @@ fn plot_branch(
                 "resonance-amplitude",
                 "Resonance curve: operating amplitude",
                 "frequency [kHz]",
-                "amplitude [um]",
+                "operating amplitude [µm]",
                 pts.iter()
                     .map(|p| (p.parameter * 1e-3, p.report.operating_amplitude_m * 1e6))
                     .collect(),
@@ -881,7 +881,7 @@ fn plot_branch(
                 "resonance-phase",
                 "Resonance curve: admittance phase of electrode A",
                 "frequency [kHz]",
-                "phase of I_A / V_A [deg]",
+                "admittance phase of electrode A [deg]",
                 pts.iter()
                     .map(|p| (p.parameter * 1e-3, p.report.current_a.phase_deg))
                     .collect(),
@@ -894,13 +894,13 @@ fn plot_branch(
     for (file, title, xl, yl, data, axes) in figs {
         let refs: Vec<&Reference> = references.iter().filter(|r| r.axes == axes).collect();
         let stem = dir.join(file);
-        written.extend(svg_and_png!(&stem, |root| draw(
+        let legend = branch_legend(data.len(), &marks, stable, &refs);
+        written.extend(svg_and_png!(&stem, legend.canvas(SIZE), |root| draw(
             root,
             (title, xl, yl),
-            &data,
-            &marks,
-            stable,
-            &refs
+            (&data, &marks, stable),
+            &refs,
+            &legend
         )));
     }
     // With the stability computed: the largest growth rate along the
@@ -942,27 +942,80 @@ fn plot_branch(
         ] {
             let data: Vec<(f64, f64)> = kept.iter().map(|&(i, g)| (x(&pts[i]), g)).collect();
             let stem = dir.join(file);
-            written.extend(svg_and_png!(&stem, |root| draw(
+            let legend = branch_legend(data.len(), &kept_marks, &verdicts, &[]);
+            written.extend(svg_and_png!(&stem, legend.canvas(SIZE), |root| draw(
                 root,
                 (title, xl, "largest growth rate [1/s]"),
-                &data,
-                &kept_marks,
-                &verdicts,
-                &[]
+                (&data, &kept_marks, &verdicts),
+                &[],
+                &legend
             )));
         }
     }
     Ok(written)
 }
 
-/// `labels`: title, x label, y label.
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    (title, x_label, y_label): (&str, &str, &str),
-    data: &[(f64, f64)],
+/// Plot size of the branch figures before the legend (px).
+const SIZE: (u32, u32) = (900, 480);
+
+const NOT_COMPUTED: &str = "steady branch (stability not computed)";
+const STABLE: &str = "stable";
+const UNSTABLE: &str = "unstable (a harmonic grows)";
+const UNRELIABLE: &str = "stability not reliable";
+const TURNING: &str = "turning point";
+
+/// How a segment of the given verdict is drawn, and its label: stable solid
+/// blue, unstable dashed orange, unknown grey.
+fn verdict_style(v: Option<bool>) -> (LineStyle, &'static str) {
+    let (color, dash, width, label) = match v {
+        Some(true) => (RGBColor(31, 119, 180), None, 2, STABLE),
+        Some(false) => (RGBColor(230, 120, 0), Some((6, 4)), 2, UNSTABLE),
+        None => (RGBColor(150, 150, 150), None, 1, UNRELIABLE),
+    };
+    (LineStyle { color, dash, width }, label)
+}
+
+fn reference_mark() -> ShapeStyle {
+    BLACK.stroke_width(2)
+}
+
+/// The legend `draw` fills: the references, the verdicts its segments
+/// carry (each segment takes its first point's) and the turning points.
+fn branch_legend(
+    points: usize,
     marks: &[usize],
     stable: &[Option<bool>],
     references: &[&Reference],
+) -> Legend {
+    let mut entries: Vec<(String, Mark)> = references
+        .iter()
+        .map(|r| (r.label.clone(), Mark::Cross(reference_mark())))
+        .collect();
+    if stable.len() != points {
+        let (style, _) = verdict_style(Some(true));
+        entries.push((NOT_COMPUTED.into(), Mark::Line(style, None)));
+    } else {
+        for v in [Some(true), Some(false), None] {
+            if stable[..points.saturating_sub(1)].contains(&v) {
+                let (style, label) = verdict_style(v);
+                entries.push((label.into(), Mark::Line(style, None)));
+            }
+        }
+    }
+    if marks.iter().any(|&i| i < points) {
+        entries.push((TURNING.into(), Mark::Circle(4, RED.filled())));
+    }
+    Legend::new(entries)
+}
+
+/// `labels`: title, x label, y label; `branch`: the points, the turning
+/// points' indices and the verdict per point.
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    labels: (&str, &str, &str),
+    (data, marks, stable): (&[(f64, f64)], &[usize], &[Option<bool>]),
+    references: &[&Reference],
+    legend: &Legend,
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
@@ -971,27 +1024,14 @@ where
         .iter()
         .copied()
         .chain(references.iter().flat_map(|r| r.points.iter().copied()));
-    let mut chart = super::plot::chart_frame(&root, title, x_label, y_label, all, 0.03)?;
+    let mut chart = super::plot::chart_frame(&root, labels, all, 0.03, legend)?;
     for r in references {
-        chart
-            .draw_series(
-                r.points
-                    .iter()
-                    .map(|&p| Cross::new(p, 7, BLACK.stroke_width(2))),
-            )?
-            .label(r.label.clone())
-            .legend(|(x, y)| Cross::new((x + 8, y), 5, BLACK.stroke_width(2)));
+        chart.draw_series(r.points.iter().map(|&p| Cross::new(p, 7, reference_mark())))?;
     }
     if stable.len() != data.len() {
-        chart
-            .draw_series(LineSeries::new(data.iter().copied(), BLUE.stroke_width(2)))?
-            .label("steady branch (stability not computed)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+        verdict_style(Some(true)).0.draw(&mut chart, data)?;
     } else {
-        // Segments between points of the same verdict: stable solid blue,
-        // unstable dashed orange, unknown grey.
-        let orange = RGBColor(230, 120, 0);
-        let mut labelled = [false; 3];
+        // Segments between points of the same verdict.
         let mut i = 0;
         while i + 1 < data.len() {
             let kind = stable[i];
@@ -999,59 +1039,17 @@ where
             while j + 1 < data.len() && stable[j] == kind {
                 j += 1;
             }
-            let seg: Vec<(f64, f64)> = data[i..=j].to_vec();
-            let slot = match kind {
-                Some(true) => 0,
-                Some(false) => 1,
-                None => 2,
-            };
-            let first = !labelled[slot];
-            labelled[slot] = true;
-            match kind {
-                Some(true) => {
-                    let a = chart.draw_series(LineSeries::new(seg, BLUE.stroke_width(2)))?;
-                    if first {
-                        a.label("stable").legend(|(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(2))
-                        });
-                    }
-                }
-                Some(false) => {
-                    let a = chart.draw_series(DashedLineSeries::new(
-                        seg,
-                        6,
-                        4,
-                        orange.stroke_width(2),
-                    ))?;
-                    if first {
-                        a.label("unstable (a harmonic grows)")
-                            .legend(move |(x, y)| {
-                                PathElement::new(vec![(x, y), (x + 16, y)], orange.stroke_width(2))
-                            });
-                    }
-                }
-                None => {
-                    let a = chart.draw_series(LineSeries::new(seg, RGBColor(150, 150, 150)))?;
-                    if first {
-                        a.label("stability not reliable").legend(|(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(150, 150, 150))
-                        });
-                    }
-                }
-            }
+            verdict_style(kind).0.draw(&mut chart, &data[i..=j])?;
             i = j;
         }
     }
-    chart
-        .draw_series(
-            marks
-                .iter()
-                .filter_map(|&i| data.get(i))
-                .map(|&p| Circle::new(p, 5, RED.filled())),
-        )?
-        .label("turning point")
-        .legend(|(x, y)| Circle::new((x + 8, y), 4, RED.filled()));
-    super::plot::finish_chart(&mut chart, &root, true)
+    chart.draw_series(
+        marks
+            .iter()
+            .filter_map(|&i| data.get(i))
+            .map(|&p| Circle::new(p, 5, RED.filled())),
+    )?;
+    super::plot::finish_chart(&chart, &root, legend)
 }
 
 /// `--bench`: one warm steady solve (from the neighbouring point of a

@@ -7,7 +7,8 @@ use clap::Args;
 use plotters::prelude::*;
 use rayon::prelude::*;
 
-use super::plot::svg_and_png;
+use super::labels;
+use super::plot::{svg_and_png, Legend, LineStyle, Mark};
 use super::CliError;
 use crate::study::{Engine, PointFile, PointResult, Protocol, Study, StudyPoint, Summary};
 
@@ -730,21 +731,6 @@ struct Figure {
     y: Extract,
 }
 
-/// Axis label of a swept parameter, with its unit.
-fn parameter_label(p: &str) -> String {
-    let unit = match p {
-        "frequency_hz" => "Hz",
-        "voltage_v" | "voltage_a_v" | "voltage_b_v" => "V",
-        "phase_deg" => "deg",
-        "preload_n" => "N",
-        "speed_rpm" => "rpm",
-        "torque_nm" => "N m",
-        "duration_s" => "s",
-        _ => "1",
-    };
-    format!("{p} [{unit}]")
-}
-
 /// Figures of the summary: the main results against the protocol's swept
 /// parameter, one line per combination of the other swept parameters.
 fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliError> {
@@ -796,14 +782,13 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
     // Group by the other inputs.
     let mut groups: Vec<(String, Vec<&PointResult>)> = Vec::new();
     for r in rows.iter().filter(|r| r.status == "ok") {
-        let label = r
-            .inputs
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| *i != primary)
-            .map(|(_, (n, v))| format!("{n}={v}"))
-            .collect::<Vec<_>>()
-            .join(" ");
+        let label = labels::inputs(
+            r.inputs
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != primary)
+                .map(|(_, input)| input),
+        );
         match groups.iter_mut().find(|(l, _)| *l == label) {
             Some((_, g)) => g.push(r),
             None => groups.push((label, vec![r])),
@@ -851,9 +836,13 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
         y: f,
     } in figures
     {
-        let x_of = |r: &PointResult| match x {
-            Some(x) => x(r),
-            None => r.inputs[primary].1.as_f64(),
+        let xq = labels::parameter(&x_name);
+        let x_of = |r: &PointResult| {
+            match x {
+                Some(x) => x(r),
+                None => r.inputs[primary].1.as_f64(),
+            }
+            .map(|v| v * xq.scale)
         };
         let series: Vec<(String, Vec<(f64, f64)>)> = groups
             .iter()
@@ -871,49 +860,89 @@ fn plot(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, CliErr
         if series.is_empty() {
             continue;
         }
-        let title = format!("{}: {stem} against {x_name}", study.name);
+        let title = format!("{}: {} against {}", study.name, name_of(y_label), xq.name);
         let stem_path = dir.join(format!("{stem}-vs-{x_name}"));
-        let x_label = parameter_label(&x_name);
-        written += svg_and_png!(&stem_path, |root| draw(
-            root, &title, &x_label, y_label, &series
+        let x_label = xq.axis();
+        let legend = lines_legend(&series);
+        written += svg_and_png!(&stem_path, legend.canvas(SIZE), |root| draw(
+            root,
+            (&title, &x_label, y_label),
+            &series,
+            &legend
         ))
         .len();
     }
     Ok(written)
 }
 
+/// Plot size of the study figures before the legend (px).
+const SIZE: (u32, u32) = (900, 480);
+
+/// The quantity of an axis label: "speed" of "speed [rpm]".
+fn name_of(label: &str) -> &str {
+    label.split(" [").next().unwrap_or(label)
+}
+
+/// Series `i` of `n`: its line and its points' marks.
+fn line_style(i: usize, n: usize) -> (LineStyle, (u32, ShapeStyle)) {
+    let style = LineStyle::nth(i, n, 2);
+    (style, (3, style.color.filled()))
+}
+
+fn lines_legend(series: &[(String, Vec<(f64, f64)>)]) -> Legend {
+    let n = series.len();
+    Legend::new(
+        series
+            .iter()
+            .enumerate()
+            .map(|(i, (l, _))| {
+                let (style, dot) = line_style(i, n);
+                (l.clone(), Mark::Line(style, Some(dot)))
+            })
+            .collect(),
+    )
+}
+
+/// Lines with their points marked, one colour (and past six lines one dash
+/// pattern) per series.
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
+    labels: (&str, &str, &str),
     series: &[(String, Vec<(f64, f64)>)],
+    legend: &Legend,
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
 {
     let all = series.iter().flat_map(|(_, p)| p.iter().copied());
-    let mut chart = super::plot::chart_frame(&root, title, x_label, y_label, all, 0.05)?;
-    for (i, (label, pts)) in series.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
-        chart.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?;
-        let a = chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
-        if !label.is_empty() {
-            a.label(label.clone())
-                .legend(move |(x, y)| Circle::new((x + 8, y), 4, color.filled()));
-        }
+    let mut chart = super::plot::chart_frame(&root, labels, all, 0.05, legend)?;
+    let n = series.len();
+    for (i, (_, pts)) in series.iter().enumerate() {
+        let (style, (r, mark)) = line_style(i, n);
+        style.draw(&mut chart, pts)?;
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, r, mark)))?;
     }
-    let legend = series.iter().any(|(l, _)| !l.is_empty());
-    super::plot::finish_chart(&mut chart, &root, legend)
+    super::plot::finish_chart(&chart, &root, legend)
 }
 
 /// One path of a cycle: its legend, colour, whether it is the way out
 /// (filled marks) and its (x, value, std) in the cycle's order.
 struct CyclePath {
     label: String,
-    color: RGBAColor,
+    style: LineStyle,
     out: bool,
     points: Vec<(f64, f64, Option<f64>)>,
+}
+
+impl CyclePath {
+    /// The way out in filled marks, the way back in open ones.
+    fn mark(&self) -> ShapeStyle {
+        if self.out {
+            self.style.color.filled()
+        } else {
+            self.style.color.stroke_width(2)
+        }
+    }
 }
 
 /// speed_cycle's figures: torque (with its std as error bars), operating
@@ -924,15 +953,19 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
     let resonance = study.protocol == Protocol::ResonanceSweep;
     // The speed cycle against the measured speed, the resonance sweep
     // against the drive frequency.
-    let x_of: fn(&PointResult) -> Option<f64> = if resonance {
-        |r| crate::study::input(&r.inputs, "frequency_hz")
-    } else {
-        |r| r.speed_rpm
-    };
     let xname = if resonance {
         "frequency_hz"
     } else {
         "speed_rpm"
+    };
+    let xq = labels::parameter(xname);
+    let x_of = |r: &PointResult| {
+        if resonance {
+            crate::study::input(&r.inputs, "frequency_hz")
+        } else {
+            r.speed_rpm
+        }
+        .map(|v| v * xq.scale)
     };
     let ys: Vec<(&str, &str, Value)> = if resonance {
         vec![
@@ -995,20 +1028,18 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
                 if pts.is_empty() {
                     continue;
                 }
-                let (label, color) = if families {
+                let swept = format!("swept {path}");
+                let (label, style) = if families {
                     (
-                        format!("{} {path}", c.label()),
-                        Palette99::pick(c.index).to_rgba(),
+                        format!("{}, {swept}", labels::inputs(&c.inputs)),
+                        LineStyle::nth(c.index, study.chains.len(), 2),
                     )
                 } else {
-                    (
-                        path.to_string(),
-                        if path == "down" { BLUE } else { RED }.to_rgba(),
-                    )
+                    (swept, LineStyle::nth(usize::from(path != "down"), 2, 2))
                 };
                 series.push(CyclePath {
                     label,
-                    color,
+                    style,
                     out,
                     points: pts,
                 });
@@ -1018,13 +1049,23 @@ fn plot_cycle(study: &Study, rows: &[PointResult], dir: &Path) -> Result<usize, 
             continue;
         }
         let title = format!(
-            "{}: {stem} against {}, down and up",
+            "{}: {} against {}, down and up",
             study.name,
-            if resonance { "frequency" } else { "speed" }
+            name_of(y_label),
+            xq.name
         );
         let stem_path = dir.join(format!("{stem}-vs-{xname}"));
-        written += svg_and_png!(&stem_path, |root| draw_cycle(
-            root, &title, xname, y_label, &series
+        let legend = Legend::new(
+            series
+                .iter()
+                .map(|c| (c.label.clone(), Mark::Line(c.style, Some((4, c.mark())))))
+                .collect(),
+        );
+        written += svg_and_png!(&stem_path, legend.canvas(SIZE), |root| draw_cycle(
+            root,
+            (&title, &xq.axis(), y_label),
+            &series,
+            &legend
         ))
         .len();
     }
@@ -1063,8 +1104,9 @@ fn plot_start_threshold(
             ]
         })
         .collect();
+    let xq = labels::parameter(&parameter);
     for c in &chains {
-        let Some(x) = c.inputs[0].1.as_f64() else {
+        let Some(x) = c.inputs[0].1.as_f64().map(|v| v * xq.scale) else {
             continue;
         };
         let Some(r) = &c.resonance else { continue };
@@ -1082,20 +1124,27 @@ fn plot_start_threshold(
     }
     let title = format!(
         "{}: where the rotor starts and stops (turning above {} rpm)",
-        study.name, study.start_speed_rpm
+        study.name,
+        labels::sig3(study.start_speed_rpm)
     );
     let stem = dir.join(format!("start-threshold-vs-{parameter}"));
-    let x_label = parameter_label(&parameter);
-    let y_label = "operating amplitude [um]";
-    Ok(svg_and_png!(&stem, |root| draw(root, &title, &x_label, y_label, &series)).len())
+    let x_label = xq.axis();
+    let y_label = "operating amplitude [µm]";
+    let legend = lines_legend(&series);
+    Ok(svg_and_png!(&stem, legend.canvas(SIZE), |root| draw(
+        root,
+        (&title, &x_label, y_label),
+        &series,
+        &legend
+    ))
+    .len())
 }
 
 fn draw_cycle<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x_name: &str,
-    y_label: &str,
+    labels: (&str, &str, &str),
     series: &[CyclePath],
+    legend: &Legend,
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
@@ -1106,31 +1155,20 @@ where
             [(x, y - e), (x, y + e)]
         })
     });
-    let mut chart =
-        super::plot::chart_frame(&root, title, &parameter_label(x_name), y_label, all, 0.05)?;
+    let mut chart = super::plot::chart_frame(&root, labels, all, 0.05, legend)?;
     for c in series {
-        let (color, pts) = (c.color, &c.points);
-        chart.draw_series(LineSeries::new(
-            pts.iter().map(|&(x, y, _)| (x, y)),
-            color.stroke_width(if c.out { 2 } else { 1 }),
-        ))?;
+        let color = c.style.color;
+        let xy: Vec<(f64, f64)> = c.points.iter().map(|&(x, y, _)| (x, y)).collect();
+        c.style.draw(&mut chart, &xy)?;
         chart.draw_series(
-            pts.iter()
+            c.points
+                .iter()
                 .filter_map(|&(x, y, e)| e.map(|e| (x, y, e)))
                 .map(|(x, y, e)| {
                     PathElement::new(vec![(x, y - e), (x, y + e)], color.stroke_width(1))
                 }),
         )?;
-        // The way out in filled marks, the way back in open ones.
-        let style = if c.out {
-            color.filled()
-        } else {
-            color.stroke_width(2)
-        };
-        chart
-            .draw_series(pts.iter().map(|&(x, y, _)| Circle::new((x, y), 4, style)))?
-            .label(c.label.clone())
-            .legend(move |(x, y)| Circle::new((x + 8, y), 4, style));
+        chart.draw_series(xy.iter().map(|&p| Circle::new(p, 4, c.mark())))?;
     }
-    super::plot::finish_chart(&mut chart, &root, true)
+    super::plot::finish_chart(&chart, &root, legend)
 }

@@ -1008,12 +1008,15 @@ fn branch_legend(
     Legend::new(entries)
 }
 
-/// `labels`: title, x label, y label; `branch`: the points, the turning
-/// points' indices and the verdict per point.
+/// A branch to draw: the points, the turning points' indices and the
+/// verdict per point.
+type BranchSeries<'a> = (&'a [(f64, f64)], &'a [usize], &'a [Option<bool>]);
+
+/// `labels`: title, x label, y label.
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     labels: (&str, &str, &str),
-    (data, marks, stable): (&[(f64, f64)], &[usize], &[Option<bool>]),
+    (data, marks, stable): BranchSeries<'_>,
     references: &[&Reference],
     legend: &Legend,
 ) -> Result<(), Box<dyn std::error::Error>>

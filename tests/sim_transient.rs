@@ -179,10 +179,13 @@ fn same_scenario_gives_identical_payloads() {
 
 #[test]
 fn non_finite_state_stops_with_a_readable_file() {
-    let mut sc = Scenario::preset("usr60").unwrap();
-    sc.excitation.voltage_a_v = 1e300;
-    sc.excitation.voltage_b_v = 1e300;
-    let model = Model::build(&sc).unwrap();
+    // A drive of 1e300 V makes the state non-finite at once. The scenario
+    // check refuses it (the piezo layer's field limit), so it is set on the
+    // built model: the run must still fail cleanly if a state blows up.
+    let sc = Scenario::preset("usr60").unwrap();
+    let mut model = Model::build(&sc).unwrap();
+    model.scenario.excitation.voltage_a_v = 1e300;
+    model.scenario.excitation.voltage_b_v = 1e300;
     let path = out("fail.mcap");
     let summary = usm::sim::run(&model, &options(&model, 1e-4), &path).unwrap();
     assert_eq!(summary.status, "failed");

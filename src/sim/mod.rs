@@ -4,6 +4,7 @@
 
 pub mod drive;
 pub mod layer;
+mod output;
 pub mod profile;
 pub mod run;
 pub mod system;

@@ -168,6 +168,25 @@ fn dot_tail(q: &[f64], row: &[f64]) -> f64 {
     sum
 }
 
+/// `out = G v` for the row-major `dim x dim` matrix `G`, four lanes per row.
+#[inline]
+fn gram_times(g: &[f64], dim: usize, v: &[f64], out: &mut [f64]) {
+    for (o, row) in out.iter_mut().zip(g.chunks_exact(dim)) {
+        let (mut acc, rc, vc) = ([0.0; 4], row.chunks_exact(4), v.chunks_exact(4));
+        let (rt, vt) = (rc.remainder(), vc.remainder());
+        for (a, b) in rc.zip(vc) {
+            for l in 0..4 {
+                acc[l] += a[l] * b[l];
+            }
+        }
+        let mut sum = acc[0] + acc[1] + acc[2] + acc[3];
+        for (a, b) in rt.iter().zip(vt) {
+            sum += a * b;
+        }
+        *o = sum;
+    }
+}
+
 /// Rotates coefficients so that the field at `X + c` reads as the field at `X`.
 #[inline]
 fn rotate(q: &[f64], rot: &[(f64, f64)], out: &mut [f64]) {
@@ -279,9 +298,20 @@ pub struct LayerWorkspace {
     acc_stator: Vec<(f64, f64)>,
     rot_dq: Vec<f64>,
     rot_dv: Vec<f64>,
-    rows_s: Vec<f64>,
-    /// `sum s w p row` over the quadrature nodes (normal stage).
+    /// `s integral p row` over the zones (normal stage).
     pressure_sum: Vec<f64>,
+    /// The zones' integrals of `cos(m k x)` and `sin(m k x)`, `m = 0..=2N`.
+    zone_cos: Vec<f64>,
+    zone_sin: Vec<f64>,
+    /// The zones' Gram matrix of the basis rows (row-major, `dim x dim`).
+    gram: Vec<f64>,
+    /// Coefficients of `eps`, of the normal rate `R_N` and of `p`, and the
+    /// Gram matrix times the last two.
+    coef_eps: Vec<f64>,
+    coef_rate: Vec<f64>,
+    coef_p: Vec<f64>,
+    gram_p: Vec<f64>,
+    gram_rate: Vec<f64>,
 }
 
 impl LayerModel {
@@ -370,8 +400,15 @@ impl LayerModel {
             acc_stator: vec![(0.0, 0.0); self.basis.harmonics],
             rot_dq: vec![0.0; self.basis.dim()],
             rot_dv: vec![0.0; self.basis.dim()],
-            rows_s: vec![0.0; self.basis.dim()],
             pressure_sum: vec![0.0; self.basis.dim()],
+            zone_cos: vec![0.0; 2 * self.basis.harmonics + 1],
+            zone_sin: vec![0.0; 2 * self.basis.harmonics + 1],
+            gram: vec![0.0; self.basis.dim() * self.basis.dim()],
+            coef_eps: vec![0.0; self.basis.dim()],
+            coef_rate: vec![0.0; self.basis.dim()],
+            coef_p: vec![0.0; self.basis.dim()],
+            gram_p: vec![0.0; self.basis.dim()],
+            gram_rate: vec![0.0; self.basis.dim()],
         }
     }
 
@@ -418,50 +455,6 @@ impl LayerModel {
             eps_d2: d[2],
             diff_v: dv[0],
             diff_v_d1: dv[1],
-        }
-    }
-
-    /// [`LayerModel::normal_at`] without the second derivative, writing the
-    /// basis row `[1, cos(kx), sin(kx), ...]` into `row` in the same pass
-    /// (one sine-cosine per quadrature node).
-    #[inline]
-    fn normal_with_row(
-        &self,
-        ws: &LayerWorkspace,
-        cd: f64,
-        x: f64,
-        row: &mut [f64],
-    ) -> NormalPoint {
-        let (q, v) = (&ws.diff_q, &ws.diff_v);
-        let k = self.basis.wave_number();
-        let (s1, c1) = (k * x).sin_cos();
-        let (mut c, mut sn) = (c1, s1);
-        row[0] = 1.0;
-        let (mut d0, mut d1, mut dv0, mut dv1) = (q[0], 0.0, v[0], 0.0);
-        for j in 1..=self.basis.harmonics {
-            let kj = j as f64 * k;
-            let (a, b) = (q[2 * j - 1], q[2 * j]);
-            let (av, bv) = (v[2 * j - 1], v[2 * j]);
-            row[2 * j - 1] = c;
-            row[2 * j] = sn;
-            d0 += a * c + b * sn;
-            d1 += kj * (b * c - a * sn);
-            dv0 += av * c + bv * sn;
-            dv1 += kj * (bv * c - av * sn);
-            let cn = c * c1 - sn * s1;
-            sn = sn * c1 + c * s1;
-            c = cn;
-        }
-        let eps = self.precompression_m + d0;
-        let rate = dv0 + cd * d1;
-        NormalPoint {
-            eps,
-            rate,
-            pressure: self.normal_stiffness_n_m3 * (eps + self.relaxation_time_s * rate),
-            eps_d1: d1,
-            eps_d2: f64::NAN,
-            diff_v: dv0,
-            diff_v_d1: dv1,
         }
     }
 
@@ -866,6 +859,12 @@ impl LayerModel {
     /// `-p chi_j` on the stator, `+p chi_j` on the rotor, `-p eps'` on the
     /// rigid motion, the normal resultant and the normal powers. Sets the
     /// generalized forces (every coordinate) that the tangential stages add to.
+    ///
+    /// Every integrand is a product of two fields, so each integral is a
+    /// bilinear form in their coefficients with the zones' Gram matrix of
+    /// the basis rows ([`LayerModel::zone_gram`]): `integral p row = G P`,
+    /// `integral p eps' = D1 . G P`, `integral R_N^2 = R . G R`,
+    /// `integral eps R_N = E . G R`. Exact, with no quadrature node.
     fn normal_forces(&self, f: &Fields, ws: &mut LayerWorkspace) {
         let ns = f.stator_q.len();
         let nr = f.rotor_q.len();
@@ -873,71 +872,130 @@ impl LayerModel {
         ws.slip_power_w = 0.0;
         ws.shear_viscous_power_w = 0.0;
         let s = self.width_m;
-        let kn_theta = self.normal_stiffness_n_m3 * self.relaxation_time_s;
+        let (kn, theta) = (self.normal_stiffness_n_m3, self.relaxation_time_s);
         let cd = f.rotor_speed_m_s;
-        let mut rows = std::mem::take(&mut ws.rows_s);
-        let (mut fs, mut fr) = (
-            std::mem::take(&mut ws.stator_force),
-            std::mem::take(&mut ws.rotor_force),
-        );
-        let (mut rigid, mut normal, mut visc, mut elastic) = (0.0, 0.0, 0.0, 0.0);
-        let kn = self.normal_stiffness_n_m3;
-        let split = ws.split_forces;
-        let (mut fsv, mut frv) = (
-            std::mem::take(&mut ws.stator_force_viscous),
-            std::mem::take(&mut ws.rotor_force_viscous),
-        );
-        if split {
-            fsv.iter_mut().for_each(|v| *v = 0.0);
-            frv.iter_mut().for_each(|v| *v = 0.0);
+        let dim = self.basis.dim();
+        let k = self.basis.wave_number();
+        // eps = e0 + (q_s - q_r) row; R_N = (v_s - v_r) row + c_dot eps';
+        // p = k_N (eps + theta R_N).
+        ws.coef_eps.copy_from_slice(&ws.diff_q);
+        ws.coef_eps[0] += self.precompression_m;
+        ws.coef_rate[0] = ws.diff_v[0];
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let (a, b) = (ws.diff_q[2 * j - 1], ws.diff_q[2 * j]);
+            ws.coef_rate[2 * j - 1] = ws.diff_v[2 * j - 1] + cd * kj * b;
+            ws.coef_rate[2 * j] = ws.diff_v[2 * j] - cd * kj * a;
         }
+        for ((p, e), r) in ws.coef_p.iter_mut().zip(&ws.coef_eps).zip(&ws.coef_rate) {
+            *p = kn * (e + theta * r);
+        }
+        self.zone_gram(ws);
+        gram_times(&ws.gram, dim, &ws.coef_p, &mut ws.gram_p);
+        gram_times(&ws.gram, dim, &ws.coef_rate, &mut ws.gram_rate);
+        // eps' = sum_j jk (b_j cos - a_j sin).
+        let mut rigid = 0.0;
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let (a, b) = (ws.diff_q[2 * j - 1], ws.diff_q[2 * j]);
+            rigid += kj * (b * ws.gram_p[2 * j - 1] - a * ws.gram_p[2 * j]);
+        }
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        ws.rigid_force_n = -s * rigid;
+        ws.normal_resultant_n = s * ws.gram_p[0];
+        ws.normal_viscous_power_w = s * kn * theta * dot(&ws.coef_rate, &ws.gram_rate);
+        ws.normal_elastic_power_w = s * kn * dot(&ws.coef_eps, &ws.gram_rate);
         // The rotor's generalized normal force is the stator's with the
-        // sign flipped on their common harmonics: one sum serves both
-        // (negation is exact, so the bits are those of two sums; `0 - sum`
-        // keeps an empty sum's zero positive).
-        let mut pressure_sum = std::mem::take(&mut ws.pressure_sum);
-        pressure_sum.iter_mut().for_each(|v| *v = 0.0);
-        let nmax = ns.max(nr);
-        self.for_each_node(ws, |x, w| {
-            let n = self.normal_with_row(ws, cd, x, &mut rows);
-            let wp = s * w * n.pressure;
-            for (q, r) in pressure_sum.iter_mut().zip(&rows[..nmax]) {
-                *q += wp * r;
+        // sign flipped on their common harmonics.
+        for (q, g) in ws.stator_force.iter_mut().zip(&ws.gram_p[..ns]) {
+            *q = -(s * g);
+        }
+        for (q, g) in ws.rotor_force.iter_mut().zip(&ws.gram_p[..nr]) {
+            *q = s * g;
+        }
+        for (q, g) in ws.pressure_sum.iter_mut().zip(&ws.gram_p) {
+            *q = s * g;
+        }
+        if ws.split_forces {
+            ws.stator_force_normal.copy_from_slice(&ws.stator_force);
+            ws.rotor_force_normal.copy_from_slice(&ws.rotor_force);
+            let wv = s * kn * theta;
+            for (q, g) in ws.stator_force_viscous.iter_mut().zip(&ws.gram_rate[..ns]) {
+                *q = -(wv * g);
             }
-            if split {
-                let wv = s * w * kn_theta * n.rate;
-                for (q, r) in fsv.iter_mut().zip(&rows[..ns]) {
-                    *q -= wv * r;
-                }
-                for (q, r) in frv.iter_mut().zip(&rows[..nr]) {
-                    *q += wv * r;
+            for (q, g) in ws.rotor_force_viscous.iter_mut().zip(&ws.gram_rate[..nr]) {
+                *q = wv * g;
+            }
+        }
+    }
+
+    /// The zones' Gram matrix of the basis rows `[1, cos kx, sin kx, ...]`
+    /// into `ws.gram`, from the zones' integrals of `cos(m k x)`, `sin(m k x)`
+    /// for `m <= 2N` (product to sum). Each zone's integrals are taken from
+    /// its midpoint `x_m` and half-width `h`,
+    /// `integral cos(m k x) = 2 cos(m k x_m) sin(m k h) / (m k)` (and `sin`
+    /// likewise), which keeps a narrow zone's integrals to full relative
+    /// precision. Full contact is the whole period: the orthogonality
+    /// relations, exactly.
+    fn zone_gram(&self, ws: &mut LayerWorkspace) {
+        let n = self.basis.harmonics;
+        let k = self.basis.wave_number();
+        let (zc, zs) = (&mut ws.zone_cos, &mut ws.zone_sin);
+        zc.iter_mut().for_each(|v| *v = 0.0);
+        zs.iter_mut().for_each(|v| *v = 0.0);
+        if ws.full_contact {
+            zc[0] = self.length_m;
+        } else {
+            for z in &ws.zones {
+                let (mid, half) = (0.5 * (z.start_m + z.end_m), 0.5 * (z.end_m - z.start_m));
+                zc[0] += 2.0 * half;
+                let (s1, c1) = (k * mid).sin_cos();
+                let (t1, u1) = (k * half).sin_cos();
+                let (mut c, mut sn, mut t, mut u) = (c1, s1, t1, u1);
+                for m in 1..=2 * n {
+                    let w = 2.0 * t / (m as f64 * k);
+                    zc[m] += c * w;
+                    zs[m] += sn * w;
+                    let cn = c * c1 - sn * s1;
+                    sn = sn * c1 + c * s1;
+                    c = cn;
+                    let un = u * u1 - t * t1;
+                    t = t * u1 + u * t1;
+                    u = un;
                 }
             }
-            rigid -= wp * n.eps_d1;
-            normal += wp;
-            visc += s * w * kn_theta * n.rate * n.rate;
-            elastic += s * w * kn * n.eps * n.rate;
-        });
-        ws.rows_s = rows;
-        for (q, sum) in fs.iter_mut().zip(&pressure_sum) {
-            *q = 0.0 - sum;
         }
-        for (q, sum) in fr.iter_mut().zip(&pressure_sum) {
-            *q = *sum;
+        let dim = self.basis.dim();
+        let g = &mut ws.gram;
+        let (zc, zs) = (&ws.zone_cos, &ws.zone_sin);
+        // sin((j - i) k x) integrated: odd in j - i.
+        let sin_diff = |i: usize, j: usize| if j >= i { zs[j - i] } else { -zs[i - j] };
+        g[0] = zc[0];
+        for j in 1..=n {
+            g[2 * j - 1] = zc[j];
+            g[2 * j] = zs[j];
+            g[(2 * j - 1) * dim] = zc[j];
+            g[2 * j * dim] = zs[j];
         }
-        ws.pressure_sum = pressure_sum;
-        if split {
-            ws.stator_force_normal.copy_from_slice(&fs);
-            ws.rotor_force_normal.copy_from_slice(&fr);
+        for i in 1..=n {
+            for j in i..=n {
+                let (sum_c, diff_c) = (zc[i + j], zc[j - i]);
+                let cc = 0.5 * (sum_c + diff_c);
+                let ss = 0.5 * (diff_c - sum_c);
+                // cos(i) sin(j) and sin(i) cos(j).
+                let cs = 0.5 * (zs[i + j] + sin_diff(i, j));
+                let sc = 0.5 * (zs[i + j] + sin_diff(j, i));
+                let (ci, si, cj, sj) = (2 * i - 1, 2 * i, 2 * j - 1, 2 * j);
+                g[ci * dim + cj] = cc;
+                g[cj * dim + ci] = cc;
+                g[si * dim + sj] = ss;
+                g[sj * dim + si] = ss;
+                g[ci * dim + sj] = cs;
+                g[sj * dim + ci] = cs;
+                g[si * dim + cj] = sc;
+                g[cj * dim + si] = sc;
+            }
         }
-        ws.stator_force_viscous = fsv;
-        ws.rotor_force_viscous = frv;
-        ws.stator_force = fs;
-        ws.rotor_force = fr;
-        ws.rigid_force_n = rigid;
-        ws.normal_resultant_n = normal;
-        ws.normal_viscous_power_w = visc;
-        ws.normal_elastic_power_w = elastic;
     }
 
     /// Point-pressure stage: the rotation by the rotor position (point and
@@ -1465,6 +1523,112 @@ mod tests {
             }
         }
         // Every kind of topology was met: full contact and several zone counts.
+        assert!(kinds.contains(&(1, true)), "{kinds:?}");
+        assert!(kinds.iter().filter(|k| !k.1).count() >= 2, "{kinds:?}");
+    }
+
+    /// The closed-form normal stage (the zones' Gram matrix) equals the
+    /// zone quadrature's sums over its nodes, which integrate the same
+    /// products of two fields to round-off (the test above): every
+    /// generalized force, the resultant and the two normal powers, for
+    /// partial contact (narrow to wide zones, a zone wrapping the period's
+    /// end) and full contact, within 1e-12 of each quantity's scale.
+    #[test]
+    fn closed_form_normal_forces_equal_the_zone_quadrature() {
+        let m = layer(48);
+        let n = m.basis.dim();
+        let mut kinds = std::collections::BTreeSet::new();
+        for (amp, second, c) in [
+            (1e-6, 0.2, 0.0123),
+            (3e-8, 0.9, -0.031),
+            (1.8e-8, 0.3, 0.0),
+            (1e-9, 0.2, 0.007),
+        ] {
+            let (qs, vs, mut qr) = wave(n, amp, FourierBasis::sin_index(2), second);
+            qr[FourierBasis::cos_index(5)] = 0.1 * amp;
+            let mut vr = qr.clone();
+            vr[FourierBasis::sin_index(1)] = 3e-3;
+            let f = Fields {
+                rotor_v: &vr,
+                ..wave_fields(&qs, &vs, &qr, c)
+            };
+            let mut ws = m.workspace(n, n);
+            ws.split_forces = true;
+            m.find_zones(&f, &mut ws);
+            m.normal_forces(&f, &mut ws);
+            kinds.insert((ws.zones.len(), ws.full_contact));
+            // The quadrature's sums, node by node.
+            let (s, kn, th, cd) = (
+                m.width_m,
+                m.normal_stiffness_n_m3,
+                m.relaxation_time_s,
+                f.rotor_speed_m_s,
+            );
+            let (mut force, mut viscous) = (vec![0.0; n], vec![0.0; n]);
+            let (mut rigid, mut normal, mut visc, mut elastic) = (0.0, 0.0, 0.0, 0.0);
+            // Each quantity's scale: the integral of its integrand's modulus.
+            let (mut scale, mut rigid_scale, mut viscous_scale, mut elastic_scale) =
+                (0.0, 0.0, 0.0, 0.0);
+            let mut row = vec![0.0; n];
+            m.for_each_node(&ws, |x, w| {
+                let p = m.normal_at(&ws, cd, x);
+                row[0] = 1.0;
+                for j in 1..=m.basis.harmonics {
+                    let kx = j as f64 * m.basis.wave_number() * x;
+                    row[2 * j - 1] = kx.cos();
+                    row[2 * j] = kx.sin();
+                }
+                for i in 0..n {
+                    force[i] += s * w * p.pressure * row[i];
+                    viscous[i] += s * w * kn * th * p.rate * row[i];
+                }
+                rigid -= s * w * p.pressure * p.eps_d1;
+                normal += s * w * p.pressure;
+                visc += s * w * kn * th * p.rate * p.rate;
+                elastic += s * w * kn * p.eps * p.rate;
+                scale += s * w * p.pressure.abs();
+                rigid_scale += s * w * (p.pressure * p.eps_d1).abs();
+                viscous_scale += s * w * kn * th * p.rate.abs();
+                elastic_scale += s * w * kn * (p.eps * p.rate).abs();
+            });
+            let close = |got: f64, want: f64, scale: f64, what: &str| {
+                assert!(
+                    (got - want).abs() <= 1e-12 * scale,
+                    "{what} (amp {amp}): {got:e} against {want:e}"
+                );
+            };
+            for i in 0..n {
+                close(ws.rotor_force[i], force[i], scale, "rotor force");
+                close(ws.stator_force[i], -force[i], scale, "stator force");
+                close(
+                    ws.stator_force_normal[i],
+                    -force[i],
+                    scale,
+                    "stator force, normal part",
+                );
+                close(
+                    ws.rotor_force_viscous[i],
+                    viscous[i],
+                    viscous_scale,
+                    "rotor viscous force",
+                );
+            }
+            close(ws.normal_resultant_n, normal, scale, "normal resultant");
+            close(ws.rigid_force_n, rigid, rigid_scale, "rigid force");
+            close(
+                ws.normal_viscous_power_w,
+                visc,
+                visc,
+                "normal viscous power",
+            );
+            close(
+                ws.normal_elastic_power_w,
+                elastic,
+                elastic_scale,
+                "normal elastic power",
+            );
+        }
+        // Partial contact with several zone counts, and full contact.
         assert!(kinds.contains(&(1, true)), "{kinds:?}");
         assert!(kinds.iter().filter(|k| !k.1).count() >= 2, "{kinds:?}");
     }

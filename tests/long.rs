@@ -1,7 +1,7 @@
-//! The integration-test crate that CI builds in release: the files whose
-//! long physics runs (`#[ignore]`d) CI's long step runs,
-//! `cargo test --release --test long -- --ignored`, and the fuzzer,
-//! `cargo test --release --test long fuzz_inputs::` with CI's seed and case
+//! The integration-test crate of the long physics runs (`#[ignore]`d) that
+//! CI's long step runs on the build `cargo test` made,
+//! `cargo test --test long -- --ignored`, and of the fuzzer,
+//! `cargo test --test long fuzz_inputs::` with CI's seed and case
 //! counts (.ci/run). Their default tests run in `cargo test` with the rest;
 //! see `tests/suite.rs` for how a file is added.
 

@@ -147,10 +147,32 @@ fn settled_free_stator_admittance_is_the_frequency_domain_one() {
 /// Runs the shipped study `scenarios/NAME.toml` into a fresh folder; its
 /// folder and `summary.json`.
 fn run_study(name: &str, sub: &str) -> (PathBuf, Value) {
+    run_study_file(&format!("{ROOT}/scenarios/{name}.toml"), sub)
+}
+
+/// The shipped study `name` with `one_way = true`: its cycle's way out only
+/// (the same points as the first half of the shipped cycle).
+fn run_study_one_way(name: &str, sub: &str) -> (PathBuf, Value) {
+    let text = std::fs::read_to_string(format!("{ROOT}/scenarios/{name}.toml")).unwrap();
+    let mut lines = Vec::new();
+    for line in text.lines() {
+        match line.strip_prefix("base = \"") {
+            Some(rest) => lines.push(format!("base = \"{ROOT}/scenarios/{rest}")),
+            None => lines.push(line.to_string()),
+        }
+        if line.starts_with("protocol = ") {
+            lines.push("one_way = true".into());
+        }
+    }
+    let file = out(sub).with_extension("toml");
+    std::fs::write(&file, lines.join("\n")).unwrap();
+    run_study_file(file.to_str().unwrap(), sub)
+}
+
+fn run_study_file(file: &str, sub: &str) -> (PathBuf, Value) {
     let dir = out(sub);
-    let file = format!("{ROOT}/scenarios/{name}.toml");
     let t0 = std::time::Instant::now();
-    let (code, o, e) = usm(&["study", &file, "--out", dir.to_str().unwrap()]);
+    let (code, o, e) = usm(&["study", file, "--out", dir.to_str().unwrap()]);
     eprintln!("study: {:.1} s\n{o}", t0.elapsed().as_secs_f64());
     assert_eq!(code, 0, "{o}\n{e}");
     let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
@@ -339,8 +361,7 @@ fn f64_of(v: &Value, field: &str) -> f64 {
 
 /// A start-threshold study (one chain per preload: 100, 150, 250 N) whose
 /// every point ran; its `summary.json`.
-fn run_three_preloads(name: &str, sub: &str) -> Value {
-    let (_, s) = run_study(name, sub);
+fn run_three_preloads((_, s): (PathBuf, Value)) -> Value {
     assert!(s["points"]
         .as_array()
         .unwrap()
@@ -369,7 +390,7 @@ fn run_three_preloads(name: &str, sub: &str) -> Value {
 #[test]
 #[ignore]
 fn start_threshold_is_proportional_to_the_preload() {
-    let s = run_three_preloads("study-start-threshold", "start-threshold");
+    let s = run_three_preloads(run_study("study-start-threshold", "start-threshold"));
     let (points, chains) = (
         s["points"].as_array().unwrap(),
         s["chains"].as_array().unwrap(),
@@ -499,7 +520,8 @@ fn start_threshold_is_proportional_to_the_preload() {
 
 /// The same threshold on the preset's rough interface
 /// (`study-start-threshold-rough.toml`: 100, 150, 250 N, 46.5 -> 42 kHz in
-/// 500 Hz steps). The preload now also sets the layer's normal stiffness
+/// 500 Hz steps; here the way down only, `one_way = true`, which holds the
+/// starts this test reads). The preload now also sets the layer's normal stiffness
 /// (the interface's p0 / sigma* in series with the bulk layer), which breaks
 /// the `(V, F) -> (2V, 2F)` scaling above: the threshold still rises with the
 /// preload (each preload's bracket lies above the lower preload's), but less
@@ -510,7 +532,10 @@ fn start_threshold_is_proportional_to_the_preload() {
 #[test]
 #[ignore]
 fn on_the_rough_interface_the_start_threshold_rises_less_than_the_preload() {
-    let s = run_three_preloads("study-start-threshold-rough", "start-threshold-rough");
+    let s = run_three_preloads(run_study_one_way(
+        "study-start-threshold-rough",
+        "start-threshold-rough",
+    ));
     let chains = s["chains"].as_array().unwrap();
     // (preload, amplitude at rest, amplitude turning) of each down-path start.
     let brackets: Vec<(f64, f64, f64)> = chains

@@ -768,6 +768,10 @@ fn bad_speed_cycle_inputs_name_the_key() {
             format!("engine = \"transient\"\nprotocol = \"speed_cycle\"\nsettle_s = -1e-3\n{speeds}"),
             "settle_s = -0.001: must be a finite time > 0 (s)",
         ),
+        (
+            "engine = \"steady\"\nprotocol = \"speed_torque\"\none_way = true\n[[sweep]]\nparameter = \"torque_nm\"\nvalues = [0.1]\n".into(),
+            "one_way = true: must be given only with protocol = \"speed_cycle\" or \"resonance_sweep\" (protocol = \"speed_torque\")",
+        ),
     ];
     for (k, (body, needle)) in cases.iter().enumerate() {
         let file = study(&dir, &format!("bad{k}.toml"), body);
@@ -981,6 +985,32 @@ fn steady_speed_cycle_points_are_the_single_point_states() {
     }
     let h = &s["hysteresis"];
     assert!(num(h, "largest_abs_difference_nm") < 1e-7, "{h}");
+    // `one_way = true`: the way down only, the cycle's first three points
+    // to the bit (the same scenarios, so the same keys).
+    let one_way = dir.join("one-way.toml");
+    std::fs::write(
+        &one_way,
+        format!(
+            "base = \"{base}\"\nengine = \"steady\"\nprotocol = \"speed_cycle\"\none_way = true\n[set]\nfrequency_hz = 41000.0\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = {speeds:?}\n"
+        ),
+    )
+    .unwrap();
+    let out2 = dir.join("one-way");
+    let (code, stdout, err) = study_timed(
+        "steady one-way cycle",
+        one_way.to_str().unwrap(),
+        "1",
+        &out2,
+    );
+    assert_eq!(code, 0, "{stdout}{err}");
+    let down = summary(&out2);
+    let down = down["points"].as_array().unwrap();
+    assert_eq!(down.len(), speeds.len());
+    for (d, p) in down.iter().zip(points) {
+        assert_eq!(d["path"], "down", "{d}");
+        assert_eq!(d["key"], p["key"]);
+        assert_eq!(d["torque_nm"], p["torque_nm"]);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -171,11 +171,18 @@ fi
 say "cluster up: $(sinfo -h -o '%P %a %D %t %N')"
 
 # --- usm ----------------------------------------------------------------------
+# USM_PROFILE: the cargo profile to build (default release; CI gives test,
+# whose binary `cargo test` has built already).
+PROFILE=${USM_PROFILE:-release}
+case $PROFILE in
+  dev | test) PROFILE_DIR=debug ;;
+  *) PROFILE_DIR=$PROFILE ;;
+esac
 t0=$SECONDS
-cargo build --release --quiet
-say "usm built in $((SECONDS - t0)) s"
+cargo build --profile "$PROFILE" --quiet
+say "usm built in $((SECONDS - t0)) s ($PROFILE profile)"
 TARGET=${CARGO_TARGET_DIR:-$ROOT/target}
-USM=$(realpath "$TARGET/release/usm")
+USM=$(realpath "$TARGET/$PROFILE_DIR/usm")
 [[ -x $USM ]] || fail "no usm binary at $USM"
 
 STUDY=$WORK/slurm-ci.toml

@@ -183,6 +183,8 @@ pub struct Cycle {
     /// The prescribed speed ramps from the previous point's over this long
     /// at the start of a point (a quarter of `settle_s`).
     pub ramp_s: f64,
+    /// The values in their order only, without the way back.
+    pub one_way: bool,
 }
 
 /// `[[sweep]]`: `values = [...]` or `from`, `to`, `points`.
@@ -228,6 +230,9 @@ struct StudyFile {
     /// resonance_sweep: the mean speed above which the rotor counts as
     /// turning, for the start and stop thresholds (rpm).
     start_speed_rpm: Option<f64>,
+    /// speed_cycle, resonance_sweep: the values in their order only, without
+    /// the way back.
+    one_way: Option<bool>,
 }
 
 fn default_protocol() -> Protocol {
@@ -597,6 +602,16 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
         }
     }
     let Some(parameter) = spec.protocol.cycle_parameter() else {
+        if let Some(v) = spec.one_way {
+            return Err(ScenarioError::field(
+                "one_way",
+                v,
+                &format!(
+                    "given only with protocol = \"speed_cycle\" or \"resonance_sweep\" (protocol = \"{}\")",
+                    spec.protocol.name()
+                ),
+            ));
+        }
         if let Some((k, Some(v))) = keys.iter().find(|(_, v)| v.is_some()) {
             return Err(ScenarioError::field(
                 k,
@@ -690,11 +705,13 @@ fn cycle_times(spec: &StudyFile, sweeps: &[Sweep]) -> Result<Option<Cycle>, Scen
         average_s: spec.average_s.unwrap_or(DEFAULT_AVERAGE_S),
         start_s: spec.start_s.unwrap_or(settle_s),
         ramp_s: 0.25 * settle_s,
+        one_way: spec.one_way.unwrap_or(false),
     }))
 }
 
 /// A cycle's points: the `values` in their order (high to low: "down";
-/// low to high: "up"), then back without repeating the last. The first
+/// low to high: "up"), then back without repeating the last (unless
+/// `one_way`). The first
 /// point is the base with the first value (speed_cycle: switched to speed
 /// mode), from the base's own start; every later point continues the
 /// previous one's run (its motor time and state), the value ramping from
@@ -725,7 +742,12 @@ fn cycle_points(
     let order: Vec<(f64, &str)> = values
         .iter()
         .map(|&v| (v, out))
-        .chain(values[..n - 1].iter().rev().map(|&v| (v, back)))
+        .chain(
+            values[..if c.one_way { 0 } else { n - 1 }]
+                .iter()
+                .rev()
+                .map(|&v| (v, back)),
+        )
         .collect();
     let mut points: Vec<StudyPoint> = Vec::with_capacity(order.len());
     let mut t0 = 0.0;

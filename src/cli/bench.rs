@@ -236,6 +236,8 @@ pub const TARGET_MEAN_DEVIATION: f64 = 2e-3;
 pub const TARGET_BALANCE: f64 = 1e-6;
 /// Wall time of the README's first command (the default 10 ms run).
 pub const TARGET_DEFAULT_RUN_S: f64 = 10.0;
+/// Cost of one right-hand side, its stages as `usm bench` times them (us).
+pub const TARGET_RHS_US: f64 = 30.0;
 
 /// One line of the targets table.
 pub struct TargetLine {
@@ -285,7 +287,18 @@ pub fn law_lines(
     let ms = candidate.ms_per_wall_s();
     let dev = largest_deviation(reference, candidate);
     let balance = candidate.summary.energy_balance_residual.abs();
+    let profile = &candidate.summary.rhs_profile;
+    let staged_us = 1e6 * profile.total_s() / profile.evaluations.max(1) as f64;
+    let wall_us = 1e6 * candidate.summary.wall_s / candidate.summary.rhs_evaluations.max(1) as f64;
     vec![
+        TargetLine::new(
+            &format!("right-hand side, {law}"),
+            format!(
+                "{staged_us:.1} us per layer evaluation, its stages summed ({wall_us:.1} us of wall time per rhs with the integrator)"
+            ),
+            format!("<= {TARGET_RHS_US} us"),
+            Some(staged_us <= TARGET_RHS_US),
+        ),
         TargetLine::new(
             &format!("throughput, {law}"),
             format!("{ms:.3} motor ms per wall s"),
@@ -343,13 +356,23 @@ pub fn targets_table(lines: &[TargetLine]) -> String {
 mod tests {
     use super::*;
 
-    fn bench_run(ms_per_s: f64, torque_nm: f64, balance: f64) -> BenchRun {
+    /// A run of one wall second with 1,000 timed layer evaluations whose
+    /// stages sum to `rhs_us` each.
+    fn bench_run(ms_per_s: f64, torque_nm: f64, balance: f64, rhs_us: f64) -> BenchRun {
+        let mut rhs_profile = crate::sim::profile::RhsProfile {
+            enabled: true,
+            evaluations: 1000,
+            ..Default::default()
+        };
+        rhs_profile.stage_s[0] = 1000.0 * rhs_us * 1e-6;
         BenchRun {
             scheme: IntegrationMethod::Dopri5,
             summary: RunSummary {
                 simulated_s: 1e-3 * ms_per_s,
                 wall_s: 1.0,
                 energy_balance_residual: balance,
+                rhs_evaluations: 1000,
+                rhs_profile,
                 ..Default::default()
             },
             mean_torque_nm: torque_nm,
@@ -360,11 +383,12 @@ mod tests {
 
     #[test]
     fn each_target_is_met_exactly_up_to_its_bound() {
-        let reference = bench_run(0.05, -0.25, 1e-10);
-        // 2.0 ms/s, torque off by 1e-3 of the reference, balance 1e-7: all met.
-        let good = bench_run(2.0, -0.25 * (1.0 + 1e-3), -1e-7);
+        let reference = bench_run(0.05, -0.25, 1e-10, 90.0);
+        // 2.0 ms/s, torque off by 1e-3 of the reference, balance 1e-7, a
+        // 30 us rhs: all met.
+        let good = bench_run(2.0, -0.25 * (1.0 + 1e-3), -1e-7, 30.0);
         let lines = law_lines("smoothed", TARGET_SMOOTHED_MS_PER_S, &reference, &good);
-        assert_eq!(lines.len(), 3);
+        assert_eq!(lines.len(), 4);
         assert!(
             lines.iter().all(|l| l.met == Some(true)),
             "{:?}",
@@ -372,10 +396,10 @@ mod tests {
         );
         assert!((largest_deviation(&reference, &good) - 1e-3).abs() < 1e-12);
         // Each just past its bound: all missed.
-        let bad = bench_run(1.99, -0.25 * (1.0 + 2.1e-3), 1.1e-6);
+        let bad = bench_run(1.99, -0.25 * (1.0 + 2.1e-3), 1.1e-6, 30.1);
         let lines = law_lines("smoothed", TARGET_SMOOTHED_MS_PER_S, &reference, &bad);
         assert!(lines.iter().all(|l| l.met == Some(false)));
         let table = targets_table(&lines);
-        assert_eq!(table.matches("MISSED").count(), 3, "{table}");
+        assert_eq!(table.matches("MISSED").count(), 4, "{table}");
     }
 }

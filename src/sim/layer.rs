@@ -5,8 +5,8 @@
 //! the pressure `p = k_N (eps + theta R_N) > 0`, `R_N` the compression's
 //! material rate. Zone edges are roots of these trigonometric polynomials,
 //! found by bracketing on a grid and Brent refinement; the normal resultants
-//! are integrated over the exact zones (Gauss-Legendre), so they are
-//! continuous in time as the edges move.
+//! are integrated over the exact zones in closed form (the zones' Gram matrix
+//! of the basis rows), so they are continuous in time as the edges move.
 //!
 //! Tangential direction: each material point `i` (spacing `Delta`) carries its
 //! shear `u_i`. Its friction sees the pressure averaged over its cell,

@@ -177,13 +177,18 @@ fn min_indicator(sys: &usm::sim::MotorSystem, y: &[f64]) -> f64 {
     best.min(h(0.5 * (a + b)))
 }
 
-/// The start-up's opening (the first topology change that leaves full
-/// contact, into one zone per wave) is located where the smallest indicator
-/// over the ring crosses zero, to within the bracket and the restart state's
-/// integration error:
-/// it is >= 0 just before and <= 0 at the restart point, and the bracket is
-/// the event tolerance (1e-12 of the time). The opening is simultaneous in
-/// all waves (the n_waves-periodic state), so one change opens n_waves gaps.
+/// The start-up's opening (the topology change from full contact into one
+/// zone per wave) is located where the smallest indicator over the ring
+/// crosses zero, to within the bracket and the restart state's integration
+/// error: it is >= 0 just before and <= 0 at the restart point, and the
+/// bracket is the event tolerance (1e-12 of the time). The state stays
+/// n_waves-periodic (the other harmonics at round-off, below 1e-12 of the
+/// operating family), so the n_waves gaps open together. The opening
+/// grazes: the smallest indicator reaches zero with a small rate, so
+/// differences between the gaps' indicators at the level of round-off and
+/// of the dense output's error can let some gaps open a few picoseconds
+/// ahead and close again (measured: two of three, for 1.2e-16 s, 4e-12 s
+/// before the opening); such excursions come in pairs and end before it.
 #[test]
 #[ignore]
 fn topology_change_is_located_where_the_contact_opens() {
@@ -209,12 +214,13 @@ fn topology_change_is_located_where_the_contact_opens() {
     let mut stats = integ
         .integrate(&mut sys, 0.0, &y0, t_end, &mut changes)
         .unwrap();
-    let opened = |c: &Changes| c.0.iter().position(|ch| ch.3 & FULL == 0);
+    let n_waves = model.geometry.n_waves as u64;
+    let opened = |c: &Changes| c.0.iter().position(|ch| ch.3 == n_waves);
     while stats.paused && stats.t_final < t_end && opened(&changes).is_none() {
         stats = integ.continue_to(&mut sys, t_end, &mut changes).unwrap();
     }
-    let k = opened(&changes).expect("the contact opens within 1 ms");
-    let (t0, t1, sig_before, sig_after, before, after) = &changes.0[k];
+    let k = opened(&changes).expect("the contact opens into one zone per wave within 1 ms");
+    let (t0, t1, sig_before, _, before, after) = &changes.0[k];
     eprintln!(
         "opening at {t1} s (signature change {} of {})",
         k + 1,
@@ -222,10 +228,25 @@ fn topology_change_is_located_where_the_contact_opens() {
     );
     assert!(t1 - t0 <= 1e-12 * 2.0 * t1, "bracket [{t0}, {t1}]");
     assert_eq!(*sig_before, FULL | 1, "full contact, one zone, before");
-    assert_eq!(
-        *sig_after, model.geometry.n_waves as u64,
-        "one zone per wave after"
+    // Earlier excursions out of full contact come in pairs that return to it.
+    let out_of_full = changes.0[..k].iter().filter(|c| c.3 & FULL == 0).count();
+    let back_to_full = changes.0[..k].iter().filter(|c| c.3 == FULL | 1).count();
+    assert_eq!(out_of_full, back_to_full, "excursions before the opening");
+    let q = &after[sys.layout.qs()];
+    let (mut family, mut other) = (0.0f64, 0.0f64);
+    for j in 1..=(q.len() - 1) / 2 {
+        let a = q[2 * j - 1].hypot(q[2 * j]);
+        if j as u64 % n_waves == 0 {
+            family = family.max(a);
+        } else {
+            other = other.max(a);
+        }
+    }
+    eprintln!(
+        "harmonics outside the operating family: {:.1e} of it",
+        other / family
     );
+    assert!(other <= 1e-12 * family, "{other} vs {family}");
     // How close to zero the fine scan's minimum must be at either end of the
     // bracket, on its side: (1) over the bracket the indicator moves by at
     // most k_N max|eps_dot| (t1 - t0), 1.2 x for the viscous branch's theta

@@ -174,6 +174,20 @@ impl FourierBasis {
         (q0, q1, v0)
     }
 
+    /// The values of two fields of this basis's dimension at `x`, in one
+    /// pass of the recurrence.
+    #[inline]
+    pub fn eval_two(&self, a: &[f64], b: &[f64], x: f64) -> (f64, f64) {
+        let (mut va, mut vb) = (a[0], b[0]);
+        let (a, b) = (&a[1..=2 * self.harmonics], &b[1..=2 * self.harmonics]);
+        self.for_each_harmonic(x, |j, c, s, _| {
+            let m = 2 * (j - 1);
+            va += a[m] * c + a[m + 1] * s;
+            vb += b[m] * c + b[m + 1] * s;
+        });
+        (va, vb)
+    }
+
     /// Antiderivatives of `q` and `v` and the value of `q` at `x`, in one pass.
     #[inline]
     pub fn antiderivative_pair(&self, q: &[f64], v: &[f64], x: f64) -> [f64; 3] {

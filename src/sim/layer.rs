@@ -66,29 +66,24 @@ pub struct LayerModel {
     /// layout is shared, so the smaller basis' coefficients are a prefix.
     pub basis: FourierBasis,
     gauss: (Vec<f64>, Vec<f64>),
-    /// Rows `[cos(kx), sin(kx), cos(2kx), ...]` (the layout of `q[1..]`) and
-    /// their x-derivatives at the grid points, so a field value is `q0 + q[1..] . row`.
+    /// Rows `[cos(kx), sin(kx), cos(2kx), ...]` (the layout of `q[1..]`) at
+    /// the grid points, so a field value is `q0 + q[1..] . row`.
     grid_rows: TrigRows,
     /// The same at the material points' cell centres, in rotor coordinates.
     point_rows: TrigRows,
-    /// Antiderivative rows at the cell boundaries, in rotor coordinates.
-    boundary_rows: TrigRows,
     /// The rotor lifted off (`model.free_stator`): no zone is ever found,
     /// so every point is free and the layer carries no force.
     pub lifted: bool,
 }
 
-/// Value, derivative, second-derivative and antiderivative rows of the basis
-/// (without the constant) at a fixed set of points.
+/// Value rows of the basis (without the constant) at a fixed set of
+/// points: every field a stage reads at a table point is a coefficient
+/// vector against this row (derivatives and antiderivatives folded into
+/// the coefficients once per evaluation).
 #[derive(Debug, Clone, Default)]
 struct TrigRows {
     width: usize,
     value: Vec<f64>,
-    d1: Vec<f64>,
-    d2: Vec<f64>,
-    anti: Vec<f64>,
-    /// Second antiderivative rows: `-cos/(jk)^2, -sin/(jk)^2`.
-    anti2: Vec<f64>,
 }
 
 impl TrigRows {
@@ -101,13 +96,8 @@ impl TrigRows {
         };
         for x in xs {
             for j in 1..=basis.harmonics {
-                let kj = j as f64 * k;
-                let (sn, cs) = (kj * x).sin_cos();
+                let (sn, cs) = (j as f64 * k * x).sin_cos();
                 t.value.extend([cs, sn]);
-                t.d1.extend([-kj * sn, kj * cs]);
-                t.d2.extend([-kj * kj * cs, -kj * kj * sn]);
-                t.anti.extend([sn / kj, -cs / kj]);
-                t.anti2.extend([-cs / (kj * kj), -sn / (kj * kj)]);
             }
         }
         t
@@ -119,31 +109,30 @@ impl TrigRows {
     }
 }
 
-/// `(q . value, q . d1, v . value)` with the constants `q[0]`, `v[0]`
-/// added: a field's value and slope and its rate's value at a grid point,
-/// in one pass over the two rows.
+/// `(a . row, b . row)` with the constants `a[0]`, `b[0]` added: two
+/// fields at a table point, in one pass over the row (two lanes each).
 #[inline]
-fn grid_fields(q: &[f64], v: &[f64], value: &[f64], d1: &[f64]) -> (f64, f64, f64) {
-    let n = q.len().saturating_sub(1).min(value.len());
-    let (q0, v0) = (q[0], v[0]);
-    let (q, v, value, d1) = (&q[1..1 + n], &v[1..1 + n], &value[..n], &d1[..n]);
-    let (mut a, mut b, mut c) = ([0.0; 2], [0.0; 2], [0.0; 2]);
-    let pairs = n / 2;
-    for i in 0..pairs {
+fn row_pair(a: &[f64], b: &[f64], row: &[f64]) -> (f64, f64) {
+    let n = a.len().saturating_sub(1).min(row.len());
+    let (a0, b0) = (a[0], b[0]);
+    let (a, b, row) = (&a[1..1 + n], &b[1..1 + n], &row[..n]);
+    let (mut sa, mut sb) = ([0.0; 2], [0.0; 2]);
+    for ((x, y), r) in a
+        .chunks_exact(2)
+        .zip(b.chunks_exact(2))
+        .zip(row.chunks_exact(2))
+    {
         for l in 0..2 {
-            let m = 2 * i + l;
-            a[l] += q[m] * value[m];
-            b[l] += q[m] * d1[m];
-            c[l] += v[m] * value[m];
+            sa[l] += x[l] * r[l];
+            sb[l] += y[l] * r[l];
         }
     }
-    let (mut a, mut b, mut c) = (a[0] + a[1], b[0] + b[1], c[0] + c[1]);
-    for m in 2 * pairs..n {
-        a += q[m] * value[m];
-        b += q[m] * d1[m];
-        c += v[m] * value[m];
+    let (mut sa, mut sb) = (sa[0] + sa[1], sb[0] + sb[1]);
+    for m in 2 * (n / 2)..n {
+        sa += a[m] * row[m];
+        sb += b[m] * row[m];
     }
-    (q0 + a, b, v0 + c)
+    (a0 + sa, b0 + sb)
 }
 
 /// `q[1..] . row` over the common length (`q` may be shorter than the row).
@@ -298,6 +287,13 @@ pub struct LayerWorkspace {
     acc_stator: Vec<(f64, f64)>,
     rot_dq: Vec<f64>,
     rot_dv: Vec<f64>,
+    /// The pressure's antiderivatives in rotor coordinates: their mean
+    /// slope and harmonic coefficients (`moment_coefficients`).
+    mom_p0: f64,
+    /// A point's surface speed `V0 + c_dot` against the value row.
+    surface_v: Vec<f64>,
+    mom1: Vec<f64>,
+    mom2: Vec<f64>,
     /// `s integral p row` over the zones (normal stage).
     pressure_sum: Vec<f64>,
     /// The zones' integrals of `cos(m k x)` and `sin(m k x)`, `m = 0..=2N`.
@@ -345,7 +341,6 @@ impl LayerModel {
             gauss: quadrature::gauss_legendre(16),
             grid_rows: TrigRows::default(),
             point_rows: TrigRows::default(),
-            boundary_rows: TrigRows::default(),
             lifted: false,
         }
         .with_tables()
@@ -357,7 +352,6 @@ impl LayerModel {
         let d = self.length_m / self.points as f64;
         self.point_rows =
             TrigRows::new(&self.basis, (0..self.points).map(|i| (i as f64 + 0.5) * d));
-        self.boundary_rows = TrigRows::new(&self.basis, (0..=self.points).map(|i| i as f64 * d));
         self
     }
 
@@ -400,6 +394,10 @@ impl LayerModel {
             acc_stator: vec![(0.0, 0.0); self.basis.harmonics],
             rot_dq: vec![0.0; self.basis.dim()],
             rot_dv: vec![0.0; self.basis.dim()],
+            mom_p0: 0.0,
+            surface_v: vec![0.0; self.basis.dim()],
+            mom1: vec![0.0; self.basis.dim()],
+            mom2: vec![0.0; self.basis.dim()],
             pressure_sum: vec![0.0; self.basis.dim()],
             zone_cos: vec![0.0; 2 * self.basis.harmonics + 1],
             zone_sin: vec![0.0; 2 * self.basis.harmonics + 1],
@@ -438,6 +436,27 @@ impl LayerModel {
         for (d, v) in ws.diff_v.iter_mut().zip(f.rotor_v) {
             *d -= v;
         }
+        self.normal_coefficients(f.rotor_speed_m_s, ws);
+    }
+
+    /// The coefficients of `eps`, of the normal rate `R_N = (v_s - v_r) +
+    /// c_dot eps'` and of `p = k_N (eps + theta R_N)` from the differences:
+    /// every normal field the stages read is one of these against a basis row.
+    fn normal_coefficients(&self, cd: f64, ws: &mut LayerWorkspace) {
+        let (kn, theta) = (self.normal_stiffness_n_m3, self.relaxation_time_s);
+        let k = self.basis.wave_number();
+        ws.coef_eps.copy_from_slice(&ws.diff_q);
+        ws.coef_eps[0] += self.precompression_m;
+        ws.coef_rate[0] = ws.diff_v[0];
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let (a, b) = (ws.diff_q[2 * j - 1], ws.diff_q[2 * j]);
+            ws.coef_rate[2 * j - 1] = ws.diff_v[2 * j - 1] + cd * kj * b;
+            ws.coef_rate[2 * j] = ws.diff_v[2 * j] - cd * kj * a;
+        }
+        for ((p, e), r) in ws.coef_p.iter_mut().zip(&ws.coef_eps).zip(&ws.coef_rate) {
+            *p = kn * (e + theta * r);
+        }
     }
 
     /// Compression, its rate and the pressure at `x` (after `prepare`).
@@ -460,37 +479,34 @@ impl LayerModel {
 
     /// Zone indicator `min(k_N eps, p)`.
     #[inline]
-    fn indicator(&self, ws: &LayerWorkspace, cd: f64, x: f64) -> f64 {
-        let (e, p) = self.normal_pair(ws, cd, x);
+    fn indicator(&self, ws: &LayerWorkspace, x: f64) -> f64 {
+        let (e, p) = self.normal_pair(ws, x);
         e.min(p)
     }
 
     /// Bounds on `|(k_N eps)''|` and `|p''|` over the ring (Pa/m^2), from
-    /// the coefficients: `|f''| <= sum (jk)^2 |c_j|`.
-    fn curvature_bounds(&self, ws: &LayerWorkspace, cd: f64) -> (f64, f64) {
+    /// their coefficients: `|f''| <= sum (jk)^2 |c_j|`.
+    fn curvature_bounds(&self, ws: &LayerWorkspace) -> (f64, f64) {
         let k = self.basis.wave_number();
-        let (kn, th) = (self.normal_stiffness_n_m3, self.relaxation_time_s);
         let (mut me, mut mp) = (0.0, 0.0);
         for j in 1..=self.basis.harmonics {
-            let kj = j as f64 * k;
-            let c = ws.diff_q[2 * j - 1].hypot(ws.diff_q[2 * j]);
-            let v = ws.diff_v[2 * j - 1].hypot(ws.diff_v[2 * j]);
-            me += kj * kj * c;
-            mp += kj * kj * (c + th * (v + cd.abs() * kj * c));
+            let kj2 = (j as f64 * k).powi(2);
+            let (e, p) = (
+                &ws.coef_eps[2 * j - 1..=2 * j],
+                &ws.coef_p[2 * j - 1..=2 * j],
+            );
+            me += kj2 * (e[0] * e[0] + e[1] * e[1]).sqrt();
+            mp += kj2 * (p[0] * p[0] + p[1] * p[1]).sqrt();
         }
-        (kn * me, kn * mp)
+        (self.normal_stiffness_n_m3 * me, mp)
     }
 
-    /// `(k_N eps, p)` at `x`: the same bits as [`LayerModel::normal_at`],
-    /// without its derivatives (the zone search's Brent spends half its
-    /// stage evaluating this).
+    /// `(k_N eps, p)` at `x` from their coefficients by the recurrence
+    /// (the zone search's Brent spends half its stage evaluating this).
     #[inline]
-    fn normal_pair(&self, ws: &LayerWorkspace, cd: f64, x: f64) -> (f64, f64) {
-        let (d0, d1, dv0) = self.basis.eval_pair_value_slope(&ws.diff_q, &ws.diff_v, x);
-        let eps = self.precompression_m + d0;
-        let rate = dv0 + cd * d1;
-        let p = self.normal_stiffness_n_m3 * (eps + self.relaxation_time_s * rate);
-        (self.normal_stiffness_n_m3 * eps, p)
+    fn normal_pair(&self, ws: &LayerWorkspace, x: f64) -> (f64, f64) {
+        let (e, p) = self.basis.eval_two(&ws.coef_eps, &ws.coef_p, x);
+        (self.normal_stiffness_n_m3 * e, p)
     }
 
     /// Certified search of the cell `[a, b]` for crossings of the indicator
@@ -501,7 +517,6 @@ impl LayerModel {
     fn scan_cell(
         &self,
         ws: &LayerWorkspace,
-        cd: f64,
         (a, ea, pa): (f64, f64, f64),
         (b, eb, pb): (f64, f64, f64),
         bounds: (f64, f64),
@@ -513,7 +528,7 @@ impl LayerModel {
         let (fa, fb) = (ea.min(pa), eb.min(pb));
         if (fa > 0.0) != (fb > 0.0) {
             let x = if refine {
-                self.brent(ws, cd, a, b, fa, fb)
+                self.brent(ws, a, b, fa, fb)
             } else {
                 a
             };
@@ -530,15 +545,17 @@ impl LayerModel {
         };
         // Near a tangency the halving goes deep along one path; the budget
         // only stops a pathological (non-finite) state from exploring a tree.
+        if possible && *budget == 0 {
+            eprintln!("DEBUG budget exhausted at depth {depth} cell [{a}, {b}]");
+        }
         if !possible || depth >= 48 || *budget == 0 || b - a <= 1e-13 * self.length_m {
             return;
         }
         *budget -= 1;
         let m = 0.5 * (a + b);
-        let (em, pm) = self.normal_pair(ws, cd, m);
+        let (em, pm) = self.normal_pair(ws, m);
         self.scan_cell(
             ws,
-            cd,
             (a, ea, pa),
             (m, em, pm),
             bounds,
@@ -549,7 +566,6 @@ impl LayerModel {
         );
         self.scan_cell(
             ws,
-            cd,
             (m, em, pm),
             (b, eb, pb),
             bounds,
@@ -568,40 +584,27 @@ impl LayerModel {
     /// `x = 0` lies inside a zone.
     fn crossings(&self, f: &Fields, ws: &mut LayerWorkspace, refine: bool) -> bool {
         self.prepare(f, ws);
-        let cd = f.rotor_speed_m_s;
         ws.crossings.clear();
         let g = self.grid;
         let h = self.length_m / g as f64;
         let t = &self.grid_rows;
         let kn = self.normal_stiffness_n_m3;
         for k in 0..=g {
-            let (d0, d1, v0) = grid_fields(
-                &ws.diff_q,
-                &ws.diff_v,
+            let (e, p) = row_pair(
+                &ws.coef_eps,
+                &ws.coef_p,
                 TrigRows::row(&t.value, t.width, k),
-                TrigRows::row(&t.d1, t.width, k),
             );
-            let eps = self.precompression_m + d0;
-            ws.grid_e[k] = kn * eps;
-            ws.grid_p[k] = kn * (eps + self.relaxation_time_s * (v0 + cd * d1));
+            ws.grid_e[k] = kn * e;
+            ws.grid_p[k] = p;
         }
-        let bounds = self.curvature_bounds(ws, cd);
+        let bounds = self.curvature_bounds(ws);
         let mut crossings = std::mem::take(&mut ws.crossings);
         let mut budget = 64 * g as u32;
         for k in 0..g {
             let lo = (k as f64 * h, ws.grid_e[k], ws.grid_p[k]);
             let hi = ((k + 1) as f64 * h, ws.grid_e[k + 1], ws.grid_p[k + 1]);
-            self.scan_cell(
-                ws,
-                cd,
-                lo,
-                hi,
-                bounds,
-                0,
-                &mut budget,
-                refine,
-                &mut crossings,
-            );
+            self.scan_cell(ws, lo, hi, bounds, 0, &mut budget, refine, &mut crossings);
         }
         ws.crossings = crossings;
         ws.grid_e[0].min(ws.grid_p[0]) > 0.0
@@ -642,12 +645,11 @@ impl LayerModel {
             return;
         }
         let inside_at_zero = self.crossings(f, ws, true);
-        let cd = f.rotor_speed_m_s;
         let crossings = std::mem::take(&mut ws.crossings);
         let mut current_start: Option<(f64, EdgeKind)> = None;
         let mut first_end: Option<(f64, EdgeKind)> = None;
         for &(x, entering) in &crossings {
-            let kind = self.edge_kind(ws, cd, x);
+            let kind = self.edge_kind(ws, x);
             if entering {
                 current_start = Some((x, kind));
             } else {
@@ -683,8 +685,8 @@ impl LayerModel {
         }
     }
 
-    fn edge_kind(&self, ws: &LayerWorkspace, cd: f64, x: f64) -> EdgeKind {
-        let (e, p) = self.normal_pair(ws, cd, x);
+    fn edge_kind(&self, ws: &LayerWorkspace, x: f64) -> EdgeKind {
+        let (e, p) = self.normal_pair(ws, x);
         if e.abs() <= p.abs() {
             EdgeKind::Compression
         } else {
@@ -693,9 +695,9 @@ impl LayerModel {
     }
 
     /// Brent's root finder on the indicator over `[a, b]` with values `fa`, `fb` of opposite sign.
-    fn brent(&self, ws: &LayerWorkspace, cd: f64, a: f64, b: f64, fa: f64, fb: f64) -> f64 {
+    fn brent(&self, ws: &LayerWorkspace, a: f64, b: f64, fa: f64, fb: f64) -> f64 {
         brent_root(
-            |x| self.indicator(ws, cd, x),
+            |x| self.indicator(ws, x),
             a,
             b,
             fa,
@@ -873,23 +875,9 @@ impl LayerModel {
         ws.shear_viscous_power_w = 0.0;
         let s = self.width_m;
         let (kn, theta) = (self.normal_stiffness_n_m3, self.relaxation_time_s);
-        let cd = f.rotor_speed_m_s;
         let dim = self.basis.dim();
         let k = self.basis.wave_number();
-        // eps = e0 + (q_s - q_r) row; R_N = (v_s - v_r) row + c_dot eps';
-        // p = k_N (eps + theta R_N).
-        ws.coef_eps.copy_from_slice(&ws.diff_q);
-        ws.coef_eps[0] += self.precompression_m;
-        ws.coef_rate[0] = ws.diff_v[0];
-        for j in 1..=self.basis.harmonics {
-            let kj = j as f64 * k;
-            let (a, b) = (ws.diff_q[2 * j - 1], ws.diff_q[2 * j]);
-            ws.coef_rate[2 * j - 1] = ws.diff_v[2 * j - 1] + cd * kj * b;
-            ws.coef_rate[2 * j] = ws.diff_v[2 * j] - cd * kj * a;
-        }
-        for ((p, e), r) in ws.coef_p.iter_mut().zip(&ws.coef_eps).zip(&ws.coef_rate) {
-            *p = kn * (e + theta * r);
-        }
+        // eps, R_N and p: the coefficients `prepare` set.
         self.zone_gram(ws);
         gram_times(&ws.gram, dim, &ws.coef_p, &mut ws.gram_p);
         gram_times(&ws.gram, dim, &ws.coef_rate, &mut ws.gram_rate);
@@ -1015,10 +1003,11 @@ impl LayerModel {
         ws.point_pressure_pa.iter_mut().for_each(|v| *v = 0.0);
         rotate(&ws.diff_q, &ws.rot, &mut ws.rot_dq);
         rotate(&ws.diff_v, &ws.rot, &mut ws.rot_dv);
+        self.moment_coefficients(cd, ws);
         if ws.full_contact {
-            let mut lo = self.centre_moments(ws, cd, 0);
+            let mut lo = self.centre_moments(ws, 0);
             for k in 0..self.points as i64 {
-                let hi = self.centre_moments(ws, cd, k + 1);
+                let hi = self.centre_moments(ws, k + 1);
                 Self::add_hat_interval(ws, self.points, delta, k, lo.0, lo, hi);
                 lo = hi;
             }
@@ -1034,14 +1023,14 @@ impl LayerModel {
             let start = (z.start_m - f.rotor_position_m).rem_euclid(self.length_m);
             let end = start + (z.end_m - z.start_m);
             let mut k = ((start / delta) - 0.5).floor() as i64;
-            let mut lo = self.rotor_moments(ws, cd, start);
+            let mut lo = self.rotor_moments(ws, start);
             let k_end = k + self.points as i64 + 2;
             while k < k_end {
                 let xk = (k as f64 + 0.5) * delta;
                 let hi = if xk + delta < end {
-                    self.centre_moments(ws, cd, k + 1)
+                    self.centre_moments(ws, k + 1)
                 } else {
-                    self.rotor_moments(ws, cd, end)
+                    self.rotor_moments(ws, end)
                 };
                 if hi.0 > lo.0 {
                     Self::add_hat_interval(ws, self.points, delta, k, xk, lo, hi);
@@ -1055,106 +1044,60 @@ impl LayerModel {
         }
     }
 
+    /// The coefficients of the pressure's antiderivatives in rotor
+    /// coordinates, after `rot_dq`, `rot_dv` are set. With `u = q + theta w`
+    /// (`q`, `w` the rotated compression and rate differences),
+    /// `P1 = k_N (e0 X + D1 + theta (V1 + c_dot D0))` and
+    /// `P2 = k_N (e0 X^2/2 + D2 + theta (V2 + c_dot D1))` read, per harmonic,
+    /// `k_N [(-u_s/kj + theta c_dot q_c) cos + (u_c/kj + theta c_dot q_s) sin]`
+    /// and `k_N [-(u_c/kj^2 + theta c_dot q_s/kj) cos + (-u_s/kj^2 + theta
+    /// c_dot q_c/kj) sin]`: each is one row against the value row. The
+    /// polynomial parts are `p0 X + m0` and `p0 X^2/2 + m0 X` with `p0` the
+    /// pressure's mean and `m0 = k_N theta c_dot q_0` (in `mom1[0]`).
+    fn moment_coefficients(&self, cd: f64, ws: &mut LayerWorkspace) {
+        let (kn, th) = (self.normal_stiffness_n_m3, self.relaxation_time_s);
+        let k = self.basis.wave_number();
+        let (q, w) = (&ws.rot_dq, &ws.rot_dv);
+        ws.mom_p0 = kn * (self.precompression_m + q[0] + th * w[0]);
+        ws.mom1[0] = kn * th * cd * q[0];
+        ws.mom2[0] = 0.0;
+        let tc = th * cd;
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let (qc, qs) = (q[2 * j - 1], q[2 * j]);
+            let (uc, us) = (qc + th * w[2 * j - 1], qs + th * w[2 * j]);
+            ws.mom1[2 * j - 1] = kn * (-us / kj + tc * qc);
+            ws.mom1[2 * j] = kn * (uc / kj + tc * qs);
+            ws.mom2[2 * j - 1] = -kn * (uc / kj + tc * qs) / kj;
+            ws.mom2[2 * j] = kn * (-us / kj + tc * qc) / kj;
+        }
+    }
+
     /// `(X, P1, P2)` at the centre `X_k = (k + 1/2) Delta` of point `k`
     /// (any integer `k`: the table row is `k mod points`, the polynomial
-    /// terms take the unwrapped `X_k`), after `rot_dq`, `rot_dv` are set.
+    /// terms take the unwrapped `X_k`), after `moment_coefficients`.
     #[inline]
-    fn centre_moments(&self, ws: &LayerWorkspace, cd: f64, k: i64) -> (f64, f64, f64) {
+    fn centre_moments(&self, ws: &LayerWorkspace, k: i64) -> (f64, f64, f64) {
         let t = &self.point_rows;
         let row = k.rem_euclid(self.points as i64) as usize;
         let x = (k as f64 + 0.5) * self.spacing_m();
-        let (a1, a2, v) = (
-            TrigRows::row(&t.anti, t.width, row),
-            TrigRows::row(&t.anti2, t.width, row),
-            TrigRows::row(&t.value, t.width, row),
-        );
-        let (q, w) = (&ws.rot_dq, &ws.rot_dv);
-        let (q0, v0) = (q[0], w[0]);
-        // The five products in one pass over the three rows, two lanes each
-        // (a harmonic's cosine and sine).
-        let n = v.len();
-        let (q, w) = (&q[1..1 + n], &w[1..1 + n]);
-        let mut acc = [[0.0; 2]; 5];
-        for ((((qm, wm), vm), a1m), a2m) in q
-            .chunks_exact(2)
-            .zip(w.chunks_exact(2))
-            .zip(v.chunks_exact(2))
-            .zip(a1.chunks_exact(2))
-            .zip(a2.chunks_exact(2))
-        {
-            for l in 0..2 {
-                acc[0][l] += qm[l] * vm[l];
-                acc[1][l] += qm[l] * a1m[l];
-                acc[2][l] += qm[l] * a2m[l];
-                acc[3][l] += wm[l] * a1m[l];
-                acc[4][l] += wm[l] * a2m[l];
-            }
-        }
-        let sum = |i: usize| acc[i][0] + acc[i][1];
-        let d0 = q0 + sum(0);
-        let d1 = q0 * x + sum(1);
-        let d2 = 0.5 * q0 * x * x + sum(2);
-        let dv1 = v0 * x + sum(3);
-        let dv2 = 0.5 * v0 * x * x + sum(4);
-        self.moments_from_parts(cd, x, d0, d1, d2, dv1, dv2)
+        let (h1, h2) = row_pair(&ws.mom1, &ws.mom2, TrigRows::row(&t.value, t.width, row));
+        Self::moments(ws, x, h1, h2)
     }
 
     /// `(X, P1, P2)` at any rotor coordinate `X` by the recurrence, after
-    /// `rot_dq`, `rot_dv` are set: the same functions as [`Self::centre_moments`].
+    /// `moment_coefficients`: the same functions as [`Self::centre_moments`].
     #[inline]
-    fn rotor_moments(&self, ws: &LayerWorkspace, cd: f64, x: f64) -> (f64, f64, f64) {
-        let (q, v) = (&ws.rot_dq, &ws.rot_dv);
-        let (mut d1, mut d2, mut dv1, mut dv2, mut d0) = (
-            q[0] * x,
-            0.5 * q[0] * x * x,
-            v[0] * x,
-            0.5 * v[0] * x * x,
-            q[0],
-        );
-        let k = self.basis.wave_number();
-        let (s1, c1) = (k * x).sin_cos();
-        let (mut c, mut sn) = (c1, s1);
-        for j in 1..=self.basis.harmonics {
-            let kj = j as f64 * k;
-            let (a, b) = (q[2 * j - 1], q[2 * j]);
-            let (av, bv) = (v[2 * j - 1], v[2 * j]);
-            d0 += a * c + b * sn;
-            d1 += (a * sn - b * c) / kj;
-            d2 -= (a * c + b * sn) / (kj * kj);
-            dv1 += (av * sn - bv * c) / kj;
-            dv2 -= (av * c + bv * sn) / (kj * kj);
-            let cn = c * c1 - sn * s1;
-            sn = sn * c1 + c * s1;
-            c = cn;
-        }
-        self.moments_from_parts(cd, x, d0, d1, d2, dv1, dv2)
+    fn rotor_moments(&self, ws: &LayerWorkspace, x: f64) -> (f64, f64, f64) {
+        let (h1, h2) = self.basis.eval_two(&ws.mom1, &ws.mom2, x);
+        Self::moments(ws, x, h1, h2)
     }
 
-    /// The pressure's antiderivatives from those of the compression
-    /// difference: `P1 = k_N (e0 X + D1 + theta (V1 + c_dot D0))`, and
-    /// `P2` likewise one order up.
-    #[allow(clippy::too_many_arguments)]
+    /// `(X, P1, P2)` from the harmonic parts (with `m0` in `h1`).
     #[inline]
-    fn moments_from_parts(
-        &self,
-        cd: f64,
-        x: f64,
-        d0: f64,
-        d1: f64,
-        d2: f64,
-        dv1: f64,
-        dv2: f64,
-    ) -> (f64, f64, f64) {
-        let (kn, th, e0) = (
-            self.normal_stiffness_n_m3,
-            self.relaxation_time_s,
-            self.precompression_m,
-        );
-        (
-            x,
-            kn * (e0 * x + d1 + th * (dv1 + cd * d0)),
-            kn * (0.5 * e0 * x * x + d2 + th * (dv2 + cd * d1)),
-        )
+    fn moments(ws: &LayerWorkspace, x: f64, h1: f64, h2: f64) -> (f64, f64, f64) {
+        let p0 = ws.mom_p0;
+        (x, p0 * x + h1, (0.5 * p0 * x + ws.mom1[0]) * x + h2)
     }
 
     /// Friction stage: each point's surface speed from the point table,
@@ -1176,13 +1119,15 @@ impl LayerModel {
         let kt = self.shear_stiffness_n_m3;
         let theta = self.relaxation_time_s;
         let theta_eff = theta + gamma_h;
-        let (a_s, b_r) = (self.stator_offset_m, self.rotor_offset_m);
+        let b_r = self.rotor_offset_m;
         // Fields at the points by the point table, after rotating the
         // coefficients by the rotor position.
         rotate(f.stator_v, &ws.rot, &mut ws.rot_vs);
         rotate(f.rotor_v, &ws.rot, &mut ws.rot_vr);
         rotate(f.rotor_q, &ws.rot, &mut ws.rot_qr);
+        self.surface_speed_coefficients(cd, ns, nr, ws);
         ws.acc_stator.iter_mut().for_each(|v| *v = (0.0, 0.0));
+        let mut weight_sum = 0.0;
         // The switched law needs every point's surface speed (its free points'
         // slip direction follows it); the others only those in contact.
         let switched = matches!(self.friction, TransientFriction::CoulombSwitched { .. });
@@ -1190,14 +1135,11 @@ impl LayerModel {
         for (i, &u) in shear.iter().enumerate() {
             let p = ws.point_pressure_pa[i].max(0.0);
             let in_contact = p > 0.0;
-            let (v0, wr2) = if in_contact || switched {
-                let d1row = TrigRows::row(&t.d1, t.width, i);
-                let vs1 = dot_tail(&ws.rot_vs[..ns], d1row);
-                let vr1 = dot_tail(&ws.rot_vr[..nr], d1row);
-                let wr2 = dot_tail(&ws.rot_qr[..nr], TrigRows::row(&t.d2, t.width, i));
-                (-a_s * vs1 - cd - b_r * (vr1 + cd * wr2), wr2)
+            let row = TrigRows::row(&t.value, t.width, i);
+            let v0 = if in_contact || switched {
+                dot_tail(&ws.surface_v, row) - cd
             } else {
-                (0.0, 0.0)
+                0.0
             };
             ws.point_stick_stress_pa[i] = kt * (u + theta_eff * v0);
             if !in_contact {
@@ -1210,7 +1152,6 @@ impl LayerModel {
                 continue;
             }
             ws.contact_points += 1;
-            let row = TrigRows::row(&t.value, t.width, i);
             let (tau, rate, stick) = match self.friction {
                 TransientFriction::CoulombSwitched { mu_kinetic, .. } => {
                     let mode = modes.get(i).copied().unwrap_or(MODE_STICK);
@@ -1236,10 +1177,46 @@ impl LayerModel {
                 acc.0 += w * cs[0];
                 acc.1 += w * cs[1];
             }
-            ws.rigid_force_n += w * (1.0 + b_r * wr2);
+            weight_sum += w;
             ws.tangential_resultant_n += w;
             ws.slip_power_w += w * slip;
             ws.shear_viscous_power_w += s * delta * kt * theta * rate * rate;
+        }
+        // sum_i w_i (1 + b_r w_r''(X_i)) with w_r'' = -(jk)^2 (a_j cos + b_j
+        // sin): the per-harmonic sums of the weights carry it.
+        let k = self.basis.wave_number();
+        let mut curvature = 0.0;
+        for j in 1..=(nr.saturating_sub(1) / 2).min(self.basis.harmonics) {
+            let (ca, sa) = ws.acc_stator[j - 1];
+            let kj = j as f64 * k;
+            curvature -= kj * kj * (ws.rot_qr[2 * j - 1] * ca + ws.rot_qr[2 * j] * sa);
+        }
+        ws.rigid_force_n += weight_sum + b_r * curvature;
+    }
+
+    /// The coefficients of a point's surface speed against the value row,
+    /// after the rotation: `V0 + c_dot = -a_s v_s' - b_r (v_r' + c_dot w_r'')`
+    /// with `chi' = jk (-sin, cos)` and `chi'' = -(jk)^2 (cos, sin)` reads,
+    /// per harmonic, `jk (-a_s vs_s - b_r vr_s) + b_r c_dot (jk)^2 wr_c` on the
+    /// cosine and `jk (a_s vs_c + b_r vr_c) + b_r c_dot (jk)^2 wr_s` on the sine.
+    fn surface_speed_coefficients(&self, cd: f64, ns: usize, nr: usize, ws: &mut LayerWorkspace) {
+        let (a_s, b_r) = (self.stator_offset_m, self.rotor_offset_m);
+        let k = self.basis.wave_number();
+        let (hs, hr) = (ns.saturating_sub(1) / 2, nr.saturating_sub(1) / 2);
+        ws.surface_v[0] = 0.0;
+        for j in 1..=self.basis.harmonics {
+            let kj = j as f64 * k;
+            let (mut c, mut sn) = (0.0, 0.0);
+            if j <= hs {
+                c -= a_s * ws.rot_vs[2 * j];
+                sn += a_s * ws.rot_vs[2 * j - 1];
+            }
+            if j <= hr {
+                c += b_r * (cd * kj * ws.rot_qr[2 * j - 1] - ws.rot_vr[2 * j]);
+                sn += b_r * (cd * kj * ws.rot_qr[2 * j] + ws.rot_vr[2 * j - 1]);
+            }
+            ws.surface_v[2 * j - 1] = kj * c;
+            ws.surface_v[2 * j] = kj * sn;
         }
     }
 

@@ -287,14 +287,18 @@ pub fn law_lines(
     let ms = candidate.ms_per_wall_s();
     let dev = largest_deviation(reference, candidate);
     let balance = candidate.summary.energy_balance_residual.abs();
+    // The layer's staged time per rhs: the event functions' point-state
+    // evaluations (switched Coulomb) count against the rhs they serve.
     let profile = &candidate.summary.rhs_profile;
-    let staged_us = 1e6 * profile.total_s() / profile.evaluations.max(1) as f64;
-    let wall_us = 1e6 * candidate.summary.wall_s / candidate.summary.rhs_evaluations.max(1) as f64;
+    let rhs = candidate.summary.rhs_evaluations.max(1) as f64;
+    let staged_us = 1e6 * profile.total_s() / rhs;
+    let per_rhs = profile.evaluations as f64 / rhs;
+    let wall_us = 1e6 * candidate.summary.wall_s / rhs;
     vec![
         TargetLine::new(
             &format!("right-hand side, {law}"),
             format!(
-                "{staged_us:.1} us per layer evaluation, its stages summed ({wall_us:.1} us of wall time per rhs with the integrator)"
+                "{staged_us:.1} us per rhs, its stages summed over {per_rhs:.2} layer evaluations ({wall_us:.1} us of wall time per rhs with the integrator)"
             ),
             format!("<= {TARGET_RHS_US} us"),
             Some(staged_us <= TARGET_RHS_US),

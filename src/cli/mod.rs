@@ -100,9 +100,9 @@ enum Command {
         relative_tolerance: Option<f64>,
         /// Measure the transient's speed targets in one run and print them
         /// met or missed: over 1 ms, both laws (smoothed, Coulomb) with the
-        /// scheme against DOP853 at rtol 1e-9 (throughput, window means,
-        /// energy balance), and the wall time of the default 10 ms run
-        /// (`usm run`). Several minutes.
+        /// scheme against DOP853 at rtol 1e-9 (the right-hand side's staged
+        /// cost, throughput, window means, energy balance), and the wall time
+        /// of the default 10 ms run (`usm run`). About a minute.
         #[arg(long)]
         targets: bool,
     },

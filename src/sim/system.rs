@@ -807,24 +807,34 @@ impl<'m> MotorSystem<'m> {
         let n = 64 * sb.harmonics.max(rb.harmonics);
         let (qs, vs, vr) = (&y[l.qs()], &y[l.vs()], &y[l.vr()]);
         let (hs, hr) = (sb.harmonics, rb.harmonics);
+        // Both fields as coefficients against the layer basis's value row
+        // (its harmonic count is the larger of the two): `-a_s v_w w_s''` and
+        // `a_s w_s_dot' + b_r w_r_dot'`, with `chi' = jk (-sin, cos)` and
+        // `chi'' = -(jk)^2 (cos, sin)`; then one recurrence per point.
+        let basis = &self.layer.basis;
+        let dim = basis.dim();
+        let (mut rigid_c, mut flexible_c) = (vec![0.0; dim], vec![0.0; dim]);
+        let k = basis.wave_number();
+        for j in 1..=(dim - 1) / 2 {
+            let kj = j as f64 * k;
+            let (ic, is) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
+            if j <= hs {
+                rigid_c[ic] = a_s * wave_speed * kj * kj * qs[ic];
+                rigid_c[is] = a_s * wave_speed * kj * kj * qs[is];
+                flexible_c[ic] += a_s * kj * vs[is];
+                flexible_c[is] -= a_s * kj * vs[ic];
+            }
+            if j <= hr {
+                flexible_c[ic] += b_r * kj * vr[is];
+                flexible_c[is] -= b_r * kj * vr[ic];
+            }
+        }
         let (mut rigid, mut flexible) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         for i in 0..n {
             let x = i as f64 * length / n as f64;
-            // The three fields in one recurrence (the layer's basis is the
-            // larger of the two, with the same wave number).
-            let (mut ws_d2, mut vs_d1, mut vr_d1) = (0.0, 0.0, 0.0);
-            self.layer.basis.for_each_harmonic(x, |j, c, s, kj| {
-                let (ic, is) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
-                if j <= hs {
-                    ws_d2 -= kj * kj * (qs[ic] * c + qs[is] * s);
-                    vs_d1 += kj * (vs[is] * c - vs[ic] * s);
-                }
-                if j <= hr {
-                    vr_d1 += kj * (vr[is] * c - vr[ic] * s);
-                }
-            });
-            rigid = rigid.max(-a_s * wave_speed * ws_d2);
-            flexible = flexible.max(a_s * vs_d1 + b_r * vr_d1);
+            let (r, f) = basis.eval_two(&rigid_c, &flexible_c, x);
+            rigid = rigid.max(r);
+            flexible = flexible.max(f);
         }
         let rpm = 60.0 / (2.0 * std::f64::consts::PI * self.radius_m);
         (rigid * rpm, flexible * rpm)

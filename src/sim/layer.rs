@@ -60,7 +60,11 @@ pub struct LayerModel {
     pub length_m: f64,
     pub points: usize,
     pub friction: TransientFriction,
-    /// Grid cells for bracketing zone edges.
+    /// Grid cells for bracketing zone edges: `3N` (at least 32), a third of
+    /// the highest harmonic's period each. Any grid is exact (the certified
+    /// cell search halves where the curvature bounds allow a crossing); this
+    /// one costs a quarter less per search than `6N` (measured by
+    /// instruction count on the dragging benchmark, `2N` a further 8 %).
     pub grid: usize,
     /// Basis with the larger of the stator's and rotor's harmonic counts: the
     /// layout is shared, so the smaller basis' coefficients are a prefix.
@@ -336,7 +340,7 @@ impl LayerModel {
             length_m,
             points,
             friction,
-            grid: (6 * max_harmonic).max(32),
+            grid: (3 * max_harmonic).max(32),
             basis: FourierBasis::new(length_m, max_harmonic),
             gauss: quadrature::gauss_legendre(16),
             grid_rows: TrigRows::default(),
@@ -600,7 +604,7 @@ impl LayerModel {
         }
         let bounds = self.curvature_bounds(ws);
         let mut crossings = std::mem::take(&mut ws.crossings);
-        let mut budget = 64 * g as u32;
+        let mut budget = 128 * g as u32;
         for k in 0..g {
             let lo = (k as f64 * h, ws.grid_e[k], ws.grid_p[k]);
             let hi = ((k + 1) as f64 * h, ws.grid_e[k + 1], ws.grid_p[k + 1]);

@@ -994,8 +994,9 @@ impl LayerModel {
     /// centre tables are in rotor coordinates), then every point's
     /// hat-weighted pressure from the exact zones. Everything is in rotor
     /// coordinates `X = x - c`, unwrapped across the period: the knots at
-    /// the point centres take their antiderivatives from the centre table,
-    /// only the zone ends from the recurrence.
+    /// the point centres take their antiderivatives from the centres' value
+    /// rows against the folded coefficients (`moment_coefficients`), only
+    /// the zone ends from the recurrence.
     fn point_pressures(&self, f: &Fields, ws: &mut LayerWorkspace) {
         let cd = f.rotor_speed_m_s;
         let kw = self.basis.wave_number();
@@ -1104,7 +1105,7 @@ impl LayerModel {
         (x, p0 * x + h1, (0.5 * p0 * x + ws.mom1[0]) * x + h2)
     }
 
-    /// Friction stage: each point's surface speed from the point table,
+    /// Friction stage: each point's surface speed from its value row,
     /// then its friction law; the points are the tangential quadrature
     /// nodes, accumulated per harmonic in rotor coordinates.
     fn point_friction_all(&self, f: &Fields, points: &PointInputs, ws: &mut LayerWorkspace) {

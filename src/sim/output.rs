@@ -206,54 +206,207 @@ fn write_scene(
     let c = y[l.c()];
     let delta = length / system.layer.points as f64;
     let states = &system.ws.point_state;
-    let (mut stator, mut rotor, mut colours) = (Vec::new(), Vec::new(), Vec::new());
+    let mut stator = Vec::with_capacity(n + 1);
+    let mut rotor = Vec::with_capacity(n + 1);
+    let mut colours = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let x = k as f64 * length / n as f64;
         let ws = model.stator_basis.value(&y[l.qs()], x);
         let wr = model.rotor_basis.value(&y[l.qr()], x) - system.layer.precompression_m;
-        stator.push(json!({"x": x, "y": 0.0, "z": mag * ws}));
-        rotor.push(json!({"x": x, "y": 0.0, "z": mag * wr}));
+        stator.push(scene::Point {
+            x,
+            y: 0.0,
+            z: mag * ws,
+        });
+        rotor.push(scene::Point {
+            x,
+            y: 0.0,
+            z: mag * wr,
+        });
         let i = (((x - c) / delta).floor() as i64).rem_euclid(states.len().max(1) as i64) as usize;
-        let (r, g, b) = match states.get(i) {
-            Some(1) => (0.1, 0.7, 0.2),
-            Some(2) => (0.9, 0.15, 0.1),
-            _ => (0.6, 0.6, 0.6),
-        };
-        colours.push(json!({"r": r, "g": g, "b": b, "a": 1.0}));
+        colours.push(match states.get(i) {
+            Some(1) => scene::Colour::rgb(0.1, 0.7, 0.2),
+            Some(2) => scene::Colour::rgb(0.9, 0.15, 0.1),
+            _ => scene::Colour::rgb(0.6, 0.6, 0.6),
+        });
     }
-    let pose = json!({"position": {"x": 0.0, "y": 0.0, "z": 0.0},
-                      "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}});
-    let line = |points: Vec<serde_json::Value>,
-                colour: serde_json::Value,
-                colours: Vec<serde_json::Value>| {
-        json!({"type": 0, "pose": pose, "thickness": 3.0, "scale_invariant": true,
-               "points": points, "color": colour, "colors": colours, "indices": []})
+    let magnification = format!("{mag}");
+    let metadata = [
+        scene::KeyValue {
+            key: "magnification",
+            value: &magnification,
+        },
+        scene::KeyValue {
+            key: "x",
+            value: "position along the unrolled ring (m)",
+        },
+        scene::KeyValue {
+            key: "z",
+            value: "displacement times magnification (m)",
+        },
+    ];
+    let entity = |id, points, color, colors| scene::Entity {
+        arrows: &[],
+        cubes: &[],
+        cylinders: &[],
+        frame_id: "ring",
+        frame_locked: false,
+        id,
+        lifetime: scene::Duration { nsec: 0, sec: 0 },
+        lines: [scene::Line {
+            color,
+            colors,
+            indices: &[],
+            points,
+            pose: scene::Pose::IDENTITY,
+            scale_invariant: true,
+            thickness: 3.0,
+            kind: 0,
+        }],
+        metadata: &metadata,
+        models: &[],
+        spheres: &[],
+        texts: &[],
+        timestamp: scene::Duration {
+            nsec: ns % 1_000_000_000,
+            sec: ns / 1_000_000_000,
+        },
+        triangles: &[],
     };
-    let entity = |id: &str, line: serde_json::Value| {
-        json!({
-            "timestamp": crate::record::foxglove_time(ns),
-            "frame_id": "ring",
-            "id": id,
-            "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": false,
-            "metadata": [
-                {"key": "magnification", "value": format!("{mag}")},
-                {"key": "x", "value": "position along the unrolled ring (m)"},
-                {"key": "z", "value": "displacement times magnification (m)"}
-            ],
-            "arrows": [], "cubes": [], "spheres": [], "cylinders": [],
-            "lines": [line], "triangles": [], "texts": [], "models": []
-        })
+    let update = scene::Update {
+        deletions: &[],
+        entities: [
+            entity(
+                "stator surface",
+                &stator,
+                scene::Colour::rgb(0.2, 0.3, 0.9),
+                &[],
+            ),
+            entity(
+                "rotor face",
+                &rotor,
+                scene::Colour::rgb(0.6, 0.6, 0.6),
+                &colours,
+            ),
+        ],
     };
-    let update = json!({
-        "deletions": [],
-        "entities": [
-            entity("stator surface", line(stator, json!({"r": 0.2, "g": 0.3, "b": 0.9, "a": 1.0}), vec![])),
-            entity("rotor face", line(rotor, json!({"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0}), colours)),
-        ]
-    });
     rec.write_json(channel, ns, &update)
         .map_err(|e| e.to_string())
+}
+
+/// The `foxglove.SceneUpdate` of the ring, serialized without building a
+/// JSON tree (thousands of small maps per message otherwise). Fields are in
+/// alphabetical order, the order a JSON map writes its keys, so the bytes
+/// are those of the map.
+mod scene {
+    use serde::Serialize;
+
+    #[derive(Serialize)]
+    pub struct Point {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+
+    #[derive(Serialize, Clone, Copy)]
+    pub struct Colour {
+        a: f64,
+        b: f64,
+        g: f64,
+        r: f64,
+    }
+
+    impl Colour {
+        pub fn rgb(r: f64, g: f64, b: f64) -> Self {
+            Colour { a: 1.0, b, g, r }
+        }
+    }
+
+    #[derive(Serialize)]
+    pub struct KeyValue<'a> {
+        pub key: &'a str,
+        pub value: &'a str,
+    }
+
+    #[derive(Serialize)]
+    pub struct Duration {
+        pub nsec: u64,
+        pub sec: u64,
+    }
+
+    #[derive(Serialize)]
+    pub struct Quaternion {
+        w: f64,
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct Vector {
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct Pose {
+        orientation: Quaternion,
+        position: Vector,
+    }
+
+    impl Pose {
+        pub const IDENTITY: Pose = Pose {
+            orientation: Quaternion {
+                w: 1.0,
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            },
+            position: Vector {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            },
+        };
+    }
+
+    #[derive(Serialize)]
+    pub struct Line<'a> {
+        pub color: Colour,
+        pub colors: &'a [Colour],
+        pub indices: &'a [u32],
+        pub points: &'a [Point],
+        pub pose: Pose,
+        pub scale_invariant: bool,
+        pub thickness: f64,
+        #[serde(rename = "type")]
+        pub kind: u8,
+    }
+
+    #[derive(Serialize)]
+    pub struct Entity<'a> {
+        pub arrows: &'a [u8],
+        pub cubes: &'a [u8],
+        pub cylinders: &'a [u8],
+        pub frame_id: &'a str,
+        pub frame_locked: bool,
+        pub id: &'a str,
+        pub lifetime: Duration,
+        pub lines: [Line<'a>; 1],
+        pub metadata: &'a [KeyValue<'a>],
+        pub models: &'a [u8],
+        pub spheres: &'a [u8],
+        pub texts: &'a [u8],
+        pub timestamp: Duration,
+        pub triangles: &'a [u8],
+    }
+
+    #[derive(Serialize)]
+    pub struct Update<'a> {
+        pub deletions: &'a [u8],
+        pub entities: [Entity<'a>; 2],
+    }
 }
 
 /// One `foxglove.Log` message (level 2 INFO, 3 WARNING, 4 ERROR).

@@ -151,29 +151,6 @@ impl FourierBasis {
         (a, b)
     }
 
-    /// The value and slope of `q` and the value of `v` at `x`: the terms of
-    /// [`FourierBasis::eval_pair`] the contact indicator needs, summed in the
-    /// same order (so the same bits).
-    #[inline]
-    pub fn eval_pair_value_slope(&self, q: &[f64], v: &[f64], x: f64) -> (f64, f64, f64) {
-        let (mut q0, mut q1) = (q.first().copied().unwrap_or(0.0), 0.0);
-        let mut v0 = v.first().copied().unwrap_or(0.0);
-        let nq = q.len().saturating_sub(1) / 2;
-        let nv = v.len().saturating_sub(1) / 2;
-        self.for_each_harmonic(x, |j, c, s, kj| {
-            if j <= nq {
-                let (ca, sa) = (q[Self::cos_index(j)], q[Self::sin_index(j)]);
-                q0 += ca * c + sa * s;
-                q1 += kj * (sa * c - ca * s);
-            }
-            if j <= nv {
-                let (cb, sb) = (v[Self::cos_index(j)], v[Self::sin_index(j)]);
-                v0 += cb * c + sb * s;
-            }
-        });
-        (q0, q1, v0)
-    }
-
     /// The values of two fields of this basis's dimension at `x`, in one
     /// pass of the recurrence.
     #[inline]
@@ -186,26 +163,6 @@ impl FourierBasis {
             vb += b[m] * c + b[m + 1] * s;
         });
         (va, vb)
-    }
-
-    /// Antiderivatives of `q` and `v` and the value of `q` at `x`, in one pass.
-    #[inline]
-    pub fn antiderivative_pair(&self, q: &[f64], v: &[f64], x: f64) -> [f64; 3] {
-        let mut out = [q[0] * x, v[0] * x, q[0]];
-        let nq = q.len().saturating_sub(1) / 2;
-        let nv = v.len().saturating_sub(1) / 2;
-        self.for_each_harmonic(x, |j, c, s, kj| {
-            if j <= nq {
-                let (ca, sa) = (q[Self::cos_index(j)], q[Self::sin_index(j)]);
-                out[0] += (ca * s - sa * c) / kj;
-                out[2] += ca * c + sa * s;
-            }
-            if j <= nv {
-                let (cb, sb) = (v[Self::cos_index(j)], v[Self::sin_index(j)]);
-                out[1] += (cb * s - sb * c) / kj;
-            }
-        });
-        out
     }
 
     /// An antiderivative of the field: `q0 x + sum (a_j sin(jkx) - b_j cos(jkx)) / (jk)`.

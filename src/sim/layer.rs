@@ -143,10 +143,14 @@ fn row_pair(a: &[f64], b: &[f64], row: &[f64]) -> (f64, f64) {
 #[inline(always)]
 fn dot_tail(q: &[f64], row: &[f64]) -> f64 {
     let n = q.len().saturating_sub(1).min(row.len());
-    let (a, b) = (&q[1..1 + n], &row[..n]);
+    dot4(&q[1..1 + n], &row[..n])
+}
+
+/// `a . b` in four lanes (element `4c + l` on lane `l`), then the tail:
+/// chunks without bounds checks, in the order of the indexed loop.
+#[inline(always)]
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
-    // Four lanes (element 4c + l on lane l), then the tail: chunks without
-    // bounds checks, in the order of the indexed loop they replace.
     let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
     let (at, bt) = (ac.remainder(), bc.remainder());
     for (x, y) in ac.zip(bc) {
@@ -165,18 +169,7 @@ fn dot_tail(q: &[f64], row: &[f64]) -> f64 {
 #[inline]
 fn gram_times(g: &[f64], dim: usize, v: &[f64], out: &mut [f64]) {
     for (o, row) in out.iter_mut().zip(g.chunks_exact(dim)) {
-        let (mut acc, rc, vc) = ([0.0; 4], row.chunks_exact(4), v.chunks_exact(4));
-        let (rt, vt) = (rc.remainder(), vc.remainder());
-        for (a, b) in rc.zip(vc) {
-            for l in 0..4 {
-                acc[l] += a[l] * b[l];
-            }
-        }
-        let mut sum = acc[0] + acc[1] + acc[2] + acc[3];
-        for (a, b) in rt.iter().zip(vt) {
-            sum += a * b;
-        }
-        *o = sum;
+        *o = dot4(row, v);
     }
 }
 

@@ -190,7 +190,12 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
         .filter(|k| with_energy || !layout.energy().contains(k))
         .collect();
     let period = 1.0 / model.scenario.excitation.frequency_hz;
-    let h_max = period / options.samples_per_period as f64;
+    // `USM_PROBE_HMAX=f` caps the slow step at `f` of the sample spacing.
+    let h_fraction: f64 = std::env::var("USM_PROBE_HMAX")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1.0);
+    let h_max = h_fraction * period / options.samples_per_period as f64;
     let mut inner_settings = Settings::new(Method::Dopri5);
     // The inner tolerance relative to the slow one (`USM_PROBE_INNER`, default 0.1).
     let inner_factor: f64 = std::env::var("USM_PROBE_INNER")

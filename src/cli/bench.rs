@@ -75,6 +75,18 @@ pub fn run_one(
     duration_s: f64,
     relative_tolerance: Option<f64>,
 ) -> Result<BenchRun, String> {
+    run_with_points(law, scheme, duration_s, relative_tolerance, None)
+}
+
+/// [`run_one`] with `points_per_wave` layer points per wavelength (the
+/// scenario's default where `None`).
+pub fn run_with_points(
+    law: FrictionLawName,
+    scheme: IntegrationMethod,
+    duration_s: f64,
+    relative_tolerance: Option<f64>,
+    points_per_wave: Option<u32>,
+) -> Result<BenchRun, String> {
     let mut sc = scenario(law)?;
     sc.simulation.scheme = scheme;
     if let Some(rtol) = relative_tolerance {
@@ -85,10 +97,14 @@ pub fn run_one(
     options.duration_s = duration_s;
     options.show_progress = false;
     options.profile_rhs = true;
+    if let Some(per_wave) = points_per_wave {
+        options.layer_points = per_wave as usize * model.geometry.n_waves;
+    }
     let path = std::env::temp_dir().join(format!(
-        "usm-bench-{}-{}.mcap",
+        "usm-bench-{}-{}-{}.mcap",
         std::process::id(),
-        scheme_name(scheme)
+        scheme_name(scheme),
+        options.layer_points
     ));
     let summary = crate::sim::run(&model, &options, &path)?;
     let window = crate::analysis::AnalysisOptions {
@@ -337,6 +353,110 @@ pub fn default_run_wall_s() -> Result<f64, String> {
     Ok(summary?.wall_s)
 }
 
+/// The point spacings of the convergence study (points per wavelength), its
+/// reference, and the least error ratio per doubling that second order in
+/// the spacing gives with margin (`2^2 = 4`).
+pub const CONVERGENCE_POINTS_PER_WAVE: [u32; 3] = [32, 64, 128];
+pub const CONVERGENCE_REFERENCE_POINTS_PER_WAVE: u32 = 1024;
+pub const TARGET_CONVERGENCE_RATIO: f64 = 3.5;
+
+/// The window-mean torque at each spacing of the convergence study and at
+/// its reference.
+pub struct ConvergenceStudy {
+    pub runs: Vec<(u32, BenchRun)>,
+    pub reference: BenchRun,
+}
+
+impl ConvergenceStudy {
+    /// Error of each run's window-mean torque against the reference (N m).
+    pub fn errors_nm(&self) -> Vec<f64> {
+        let reference = self.reference.mean_torque_nm;
+        self.runs
+            .iter()
+            .map(|(_, r)| (r.mean_torque_nm - reference).abs())
+            .collect()
+    }
+
+    /// The error's ratio at each doubling of the point count.
+    pub fn ratios(&self) -> Vec<f64> {
+        self.errors_nm().windows(2).map(|e| e[0] / e[1]).collect()
+    }
+
+    /// The table of the study: points, torque, error, ratio, wall time.
+    pub fn to_text(&self) -> String {
+        let errors = self.errors_nm();
+        let ratios = self.ratios();
+        let reference = &self.reference;
+        let mut out = String::from(
+            "convergence in the point spacing (window-mean torque, last 20 %)\n  points per wavelength   torque (N m)   error vs reference (N m)   error ratio   wall (s)\n",
+        );
+        for (k, (per_wave, run)) in self.runs.iter().enumerate() {
+            let ratio = match k.checked_sub(1).map(|j| ratios[j]) {
+                Some(r) => format!("{r:.2}"),
+                None => "-".to_string(),
+            };
+            out += &format!(
+                "  {per_wave:>21}   {:>12.6}   {:>24.3e}   {ratio:>11}   {:>8.1}\n",
+                run.mean_torque_nm, errors[k], run.summary.wall_s
+            );
+        }
+        out += &format!(
+            "  {:>21}   {:>12.6}   {:>24}   {:>11}   {:>8.1}   (reference)\n",
+            CONVERGENCE_REFERENCE_POINTS_PER_WAVE,
+            reference.mean_torque_nm,
+            "-",
+            "-",
+            reference.summary.wall_s
+        );
+        out
+    }
+
+    /// The target line: every doubling's error ratio at least
+    /// [`TARGET_CONVERGENCE_RATIO`].
+    pub fn target_line(&self) -> TargetLine {
+        let ratios = self.ratios();
+        let listed: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
+        TargetLine::new(
+            "second order in the point spacing",
+            format!(
+                "error ratios {} per doubling (32, 64, 128 points per wavelength against {})",
+                listed.join(", "),
+                CONVERGENCE_REFERENCE_POINTS_PER_WAVE
+            ),
+            format!(">= {TARGET_CONVERGENCE_RATIO}x per doubling"),
+            Some(ratios.iter().all(|&r| r >= TARGET_CONVERGENCE_RATIO)),
+        )
+    }
+}
+
+/// Runs the convergence study: the benchmark at each spacing of
+/// [`CONVERGENCE_POINTS_PER_WAVE`] and at the reference spacing, the same
+/// scheme and tolerance.
+pub fn convergence(
+    law: FrictionLawName,
+    scheme: IntegrationMethod,
+    duration_s: f64,
+    progress: &mut dyn FnMut(u32),
+) -> Result<ConvergenceStudy, String> {
+    let mut runs = Vec::new();
+    for per_wave in CONVERGENCE_POINTS_PER_WAVE {
+        progress(per_wave);
+        runs.push((
+            per_wave,
+            run_with_points(law, scheme, duration_s, None, Some(per_wave))?,
+        ));
+    }
+    progress(CONVERGENCE_REFERENCE_POINTS_PER_WAVE);
+    let reference = run_with_points(
+        law,
+        scheme,
+        duration_s,
+        None,
+        Some(CONVERGENCE_REFERENCE_POINTS_PER_WAVE),
+    )?;
+    Ok(ConvergenceStudy { runs, reference })
+}
+
 /// The targets table: each measured value, its target, met or MISSED
 /// (`-` where `usm bench` does not measure it and names what does).
 pub fn targets_table(lines: &[TargetLine]) -> String {
@@ -405,5 +525,43 @@ mod tests {
         assert!(lines.iter().all(|l| l.met == Some(false)));
         let table = targets_table(&lines);
         assert_eq!(table.matches("MISSED").count(), 4, "{table}");
+    }
+
+    /// A study whose torque is `T* + C h^order` in the spacing `h`.
+    fn study_of_order(order: i32) -> ConvergenceStudy {
+        let torque = |per_wave: u32| -0.25 + 0.5 * (1.0 / per_wave as f64).powi(order);
+        ConvergenceStudy {
+            runs: CONVERGENCE_POINTS_PER_WAVE
+                .iter()
+                .map(|&n| (n, bench_run(1.0, torque(n), 1e-8, 20.0)))
+                .collect(),
+            reference: bench_run(
+                1.0,
+                torque(CONVERGENCE_REFERENCE_POINTS_PER_WAVE),
+                1e-8,
+                20.0,
+            ),
+        }
+    }
+
+    #[test]
+    fn convergence_ratios_tell_second_from_first_order() {
+        // Second order: e_k = C (h_k^2 - h_ref^2), so 32 -> 64 gives
+        // (1 - 1/1024) / (1/4 - 1/1024) and 64 -> 128 (1/4 - 1/256) / (1/16 - 1/256).
+        let second = study_of_order(2);
+        let ratios = second.ratios();
+        let want = [
+            (1.0 - 1.0 / 1024.0) / (0.25 - 1.0 / 1024.0),
+            (0.25 - 1.0 / 256.0) / (1.0 / 16.0 - 1.0 / 256.0),
+        ];
+        for (r, w) in ratios.iter().zip(want) {
+            assert!((r - w).abs() < 1e-9 * w, "{r} vs {w}");
+        }
+        assert_eq!(second.target_line().met, Some(true));
+        // First order: (1 - 1/32) / (1/2 - 1/32) = 2.07 and 2.29: missed.
+        let first = study_of_order(1);
+        assert!(first.ratios().iter().all(|&r| r < 2.3));
+        assert_eq!(first.target_line().met, Some(false));
+        assert!(first.to_text().contains("(reference)"));
     }
 }

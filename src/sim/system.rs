@@ -10,7 +10,10 @@
 //! be checked against the stored energy computed from the state
 //! ([`energy_balance_residual`]).
 
+use std::sync::Arc;
+
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use rustfft::{num_complex::Complex64, Fft, FftPlanner};
 use serde::Serialize;
 
 use super::drive::{DriveWaveform, Excitation, Signal, Voltages};
@@ -195,6 +198,8 @@ pub struct MotorSystem<'m> {
     /// Metres of rotor travel per radian, and N m per N of model force.
     pub radius_m: f64,
     pub torque_per_model_force_m: f64,
+    /// The inverse FFT over the speed bounds' grid of `64 H` points.
+    bounds_fft: Arc<dyn Fft<f64>>,
 }
 
 /// The transient friction law of a scenario.
@@ -335,6 +340,7 @@ impl<'m> MotorSystem<'m> {
             zone_signature: None,
             radius_m,
             torque_per_model_force_m: radius_m / model.geometry.ring_fraction,
+            bounds_fft: FftPlanner::new().plan_fft_inverse(bounds_grid_points(model)),
         })
     }
 
@@ -803,38 +809,41 @@ impl<'m> MotorSystem<'m> {
         let (sb, rb) = (&m.stator_basis, &m.rotor_basis);
         let (a_s, b_r) = (self.layer.stator_offset_m, self.layer.rotor_offset_m);
         let wave_speed = self.excitation.frequency_hz.value(t) * m.geometry.wavelength_m;
-        let length = m.geometry.model_length_m;
-        let n = 64 * sb.harmonics.max(rb.harmonics);
+        let n = bounds_grid_points(m);
         let (qs, vs, vr) = (&y[l.qs()], &y[l.vs()], &y[l.vr()]);
         let (hs, hr) = (sb.harmonics, rb.harmonics);
-        // Both fields as coefficients against the layer basis's value row
-        // (its harmonic count is the larger of the two): `-a_s v_w w_s''` and
-        // `a_s w_s_dot' + b_r w_r_dot'`, with `chi' = jk (-sin, cos)` and
-        // `chi'' = -(jk)^2 (cos, sin)`; then one recurrence per point.
-        let basis = &self.layer.basis;
-        let dim = basis.dim();
-        let (mut rigid_c, mut flexible_c) = (vec![0.0; dim], vec![0.0; dim]);
-        let k = basis.wave_number();
-        for j in 1..=(dim - 1) / 2 {
+        // Both fields on the grid `x_i = i L / n` by one inverse FFT: the
+        // rigid bound `-a_s v_w w_s''` in the real part, the flexible one
+        // `a_s w_s_dot' + b_r w_r_dot'` in the imaginary part. A real series
+        // `a cos(j k x) + b sin(j k x)` is `A e^(i j k x) + conj(A) e^(-i j k x)`,
+        // `A = (a - i b) / 2`, with `chi' = jk (-sin, cos)`, `chi'' = -(jk)^2 (cos, sin)`.
+        let k = self.layer.basis.wave_number();
+        let mut spectrum = vec![Complex64::new(0.0, 0.0); n];
+        for j in 1..=hs.max(hr) {
             let kj = j as f64 * k;
             let (ic, is) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
+            let (mut rigid_c, mut rigid_s, mut flexible_c, mut flexible_s) = (0.0, 0.0, 0.0, 0.0);
             if j <= hs {
-                rigid_c[ic] = a_s * wave_speed * kj * kj * qs[ic];
-                rigid_c[is] = a_s * wave_speed * kj * kj * qs[is];
-                flexible_c[ic] += a_s * kj * vs[is];
-                flexible_c[is] -= a_s * kj * vs[ic];
+                rigid_c = a_s * wave_speed * kj * kj * qs[ic];
+                rigid_s = a_s * wave_speed * kj * kj * qs[is];
+                flexible_c += a_s * kj * vs[is];
+                flexible_s -= a_s * kj * vs[ic];
             }
             if j <= hr {
-                flexible_c[ic] += b_r * kj * vr[is];
-                flexible_c[is] -= b_r * kj * vr[ic];
+                flexible_c += b_r * kj * vr[is];
+                flexible_s -= b_r * kj * vr[ic];
             }
+            let rigid = Complex64::new(0.5 * rigid_c, -0.5 * rigid_s);
+            let flexible = Complex64::new(0.5 * flexible_c, -0.5 * flexible_s);
+            let i = Complex64::new(0.0, 1.0);
+            spectrum[j] = rigid + i * flexible;
+            spectrum[n - j] = rigid.conj() + i * flexible.conj();
         }
+        self.bounds_fft.process(&mut spectrum);
         let (mut rigid, mut flexible) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for i in 0..n {
-            let x = i as f64 * length / n as f64;
-            let (r, f) = basis.eval_two(&rigid_c, &flexible_c, x);
-            rigid = rigid.max(r);
-            flexible = flexible.max(f);
+        for z in &spectrum {
+            rigid = rigid.max(z.re);
+            flexible = flexible.max(z.im);
         }
         let rpm = 60.0 / (2.0 * std::f64::consts::PI * self.radius_m);
         (rigid * rpm, flexible * rpm)
@@ -848,7 +857,14 @@ impl<'m> MotorSystem<'m> {
     }
 }
 
-/// `x^T A x` without allocation.
+/// The speed bounds' grid: 64 points per period of the highest harmonic.
+fn bounds_grid_points(model: &Model) -> usize {
+    64 * model
+        .stator_basis
+        .harmonics
+        .max(model.rotor_basis.harmonics)
+}
+
 /// Diagonals of a structure's mass, damping and stiffness matrices.
 #[derive(Debug, Clone)]
 struct Diagonals {

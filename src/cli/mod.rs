@@ -6,9 +6,9 @@ pub mod plot;
 mod steady;
 mod study;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 
 use crate::model::{modes, Model};
 use crate::scenario::Scenario;
@@ -35,37 +35,7 @@ enum Command {
         json: bool,
     },
     /// Integrate the motor in time and write an MCAP file (opens in Foxglove).
-    Run {
-        /// Scenario file (default: the built-in start-up of the calibrated rig, scenarios/usr60-rig-startup.toml).
-        scenario: Option<PathBuf>,
-        /// Output file (default: the scenario's output.path).
-        #[arg(short, long)]
-        output: Option<PathBuf>,
-        /// Simulated time in seconds (default: the scenario's simulation.duration_s).
-        #[arg(long)]
-        duration_s: Option<f64>,
-        /// Material points of the contact layer (default 64 per wave).
-        #[arg(long)]
-        layer_points: Option<usize>,
-        /// Print the summary as JSON.
-        #[arg(long)]
-        json: bool,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Stop where the energy balance first exceeds simulation.balance_tolerance
-        /// (the file is complete up to there; exit code 1).
-        #[arg(long)]
-        strict: bool,
-        /// Warm start: begin from the complete state stored in this earlier
-        /// run's /checkpoint (its end, or --at); the run then covers another
-        /// duration_s of motor time. The model must be the same.
-        #[arg(long)]
-        from: Option<PathBuf>,
-        /// Motor time of the checkpoint to start from (the last at or before it).
-        #[arg(long, requires = "from")]
-        at: Option<f64>,
-    },
+    Run(RunArgs),
     /// Rerun the exact scenario recorded in an MCAP file.
     Replay {
         file: PathBuf,
@@ -78,54 +48,10 @@ enum Command {
     /// Benchmark on the dragging quadrant: motor milliseconds per wall
     /// second, rhs evaluations, steps, peak memory; `--compare` runs two
     /// schemes in one process.
-    Bench {
-        /// Simulated time in seconds.
-        #[arg(long, default_value_t = 5e-3)]
-        duration_s: f64,
-        /// Friction law (smoothed, coulomb or slip).
-        #[arg(long, default_value = "smoothed")]
-        law: String,
-        /// Time-stepping scheme (dopri5, dop853 or ark548; default: the default scheme).
-        #[arg(long)]
-        scheme: Option<String>,
-        /// Also run the reference scheme (dop853, the scheme of usm 0.1-0.3, or
-        /// the one given) and print both throughputs, their ratio and the
-        /// deviation of the mean torque, operating amplitude and current
-        /// amplitude over the last 20 % of the window.
-        #[arg(long, num_args = 0..=1, default_missing_value = "dop853")]
-        compare: Option<String>,
-        /// Relative tolerance of the candidate run (the reference keeps the
-        /// scenario's 1e-7), to measure accuracy against cost.
-        #[arg(long)]
-        relative_tolerance: Option<f64>,
-        /// Measure the transient's speed targets in one run and print them
-        /// met or missed: over 1 ms, both laws (smoothed, Coulomb) with the
-        /// scheme against DOP853 at rtol 1e-9 (the right-hand side's staged
-        /// cost, throughput, window means, energy balance), and the wall time
-        /// of the default 10 ms run (`usm run`). About a minute.
-        #[arg(long)]
-        targets: bool,
-    },
+    Bench(BenchArgs),
     /// Steady contact of a prescribed travelling wave on the rigid rotor held
     /// at the axial position where the normal force equals the preload.
-    Contact {
-        /// Scenario file (default: the built-in usr60 preset).
-        scenario: Option<PathBuf>,
-        /// Stator wave amplitude in micrometres.
-        #[arg(long)]
-        amplitude_um: f64,
-        /// Rotor speed in rpm, positive in the direction the wave drives it.
-        #[arg(long, default_value_t = 0.0)]
-        speed_rpm: f64,
-        /// Tabulate torque against speed from 0 to the rigid-rotor limit (seed eq. 3.55).
-        #[arg(long)]
-        sweep_speed: bool,
-        /// Points of the sweep.
-        #[arg(long, default_value_t = 21)]
-        points: usize,
-        #[arg(long)]
-        json: bool,
-    },
+    Contact(ContactArgs),
     /// Steady travelling state in the wave frame; speed-torque characteristic, resonance curve.
     Steady(steady::SteadyArgs),
     /// A study: a base scenario over a grid of swept parameters, solved in
@@ -133,24 +59,7 @@ enum Command {
     Study(study::StudyArgs),
     /// What a recorded run shows: growing harmonics, beating, squeal,
     /// settling, speed, torque, powers, admittance (verdict block first).
-    Analyze {
-        file: PathBuf,
-        /// Window start in seconds of motor time (default: the first sample).
-        #[arg(long)]
-        from: Option<f64>,
-        /// Window end in seconds (default: the last sample).
-        #[arg(long)]
-        to: Option<f64>,
-        /// Print JSON instead of the text report.
-        #[arg(long)]
-        json: bool,
-        /// Also write spectra, envelopes and harmonic amplitudes as MCAP topics (Foxglove Plot panels).
-        #[arg(long)]
-        write: Option<PathBuf>,
-        /// Squeal threshold in dB below the main peak.
-        #[arg(long, default_value_t = -40.0)]
-        squeal_threshold_db: f64,
-    },
+    Analyze(AnalyzeArgs),
     /// Plot a recorded run as SVG figures (speed, torque, stator modes, currents, contact).
     Plot {
         file: PathBuf,
@@ -174,6 +83,109 @@ enum Command {
         #[command(subcommand)]
         command: ScenarioCommand,
     },
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Scenario file (default: the built-in start-up of the calibrated rig, scenarios/usr60-rig-startup.toml).
+    scenario: Option<PathBuf>,
+    /// Output file (default: the scenario's output.path).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Simulated time in seconds (default: the scenario's simulation.duration_s).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Material points of the contact layer (default 64 per wave).
+    #[arg(long)]
+    layer_points: Option<usize>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Stop where the energy balance first exceeds simulation.balance_tolerance
+    /// (the file is complete up to there; exit code 1).
+    #[arg(long)]
+    strict: bool,
+    /// Warm start: begin from the complete state stored in this earlier
+    /// run's /checkpoint (its end, or --at); the run then covers another
+    /// duration_s of motor time. The model must be the same.
+    #[arg(long)]
+    from: Option<PathBuf>,
+    /// Motor time of the checkpoint to start from (the last at or before it).
+    #[arg(long, requires = "from")]
+    at: Option<f64>,
+}
+
+#[derive(Args, Debug)]
+struct BenchArgs {
+    /// Simulated time in seconds.
+    #[arg(long, default_value_t = 5e-3)]
+    duration_s: f64,
+    /// Friction law (smoothed, coulomb or slip).
+    #[arg(long, default_value = "smoothed")]
+    law: String,
+    /// Time-stepping scheme (dopri5, dop853 or ark548; default: the default scheme).
+    #[arg(long)]
+    scheme: Option<String>,
+    /// Also run the reference scheme (dop853, the scheme of usm 0.1-0.3, or
+    /// the one given) and print both throughputs, their ratio and the
+    /// deviation of the mean torque, operating amplitude and current
+    /// amplitude over the last 20 % of the window.
+    #[arg(long, num_args = 0..=1, default_missing_value = "dop853")]
+    compare: Option<String>,
+    /// Relative tolerance of the candidate run (the reference keeps the
+    /// scenario's 1e-7), to measure accuracy against cost.
+    #[arg(long)]
+    relative_tolerance: Option<f64>,
+    /// Measure the transient's speed targets in one run and print them
+    /// met or missed: over 1 ms, both laws (smoothed, Coulomb) with the
+    /// scheme against DOP853 at rtol 1e-9 (the right-hand side's staged
+    /// cost, throughput, window means, energy balance), and the wall time
+    /// of the default 10 ms run (`usm run`). About a minute.
+    #[arg(long)]
+    targets: bool,
+}
+
+#[derive(Args, Debug)]
+struct ContactArgs {
+    /// Scenario file (default: the built-in usr60 preset).
+    scenario: Option<PathBuf>,
+    /// Stator wave amplitude in micrometres.
+    #[arg(long)]
+    amplitude_um: f64,
+    /// Rotor speed in rpm, positive in the direction the wave drives it.
+    #[arg(long, default_value_t = 0.0)]
+    speed_rpm: f64,
+    /// Tabulate torque against speed from 0 to the rigid-rotor limit (seed eq. 3.55).
+    #[arg(long)]
+    sweep_speed: bool,
+    /// Points of the sweep.
+    #[arg(long, default_value_t = 21)]
+    points: usize,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct AnalyzeArgs {
+    file: PathBuf,
+    /// Window start in seconds of motor time (default: the first sample).
+    #[arg(long)]
+    from: Option<f64>,
+    /// Window end in seconds (default: the last sample).
+    #[arg(long)]
+    to: Option<f64>,
+    /// Print JSON instead of the text report.
+    #[arg(long)]
+    json: bool,
+    /// Also write spectra, envelopes and harmonic amplitudes as MCAP topics (Foxglove Plot panels).
+    #[arg(long)]
+    write: Option<PathBuf>,
+    /// Squeal threshold in dB below the main peak.
+    #[arg(long, default_value_t = -40.0)]
+    squeal_threshold_db: f64,
 }
 
 #[derive(Subcommand, Debug)]
@@ -235,7 +247,7 @@ fn emit<T: serde::Serialize>(json: bool, value: &T, text: impl FnOnce() -> Strin
     }
 }
 
-fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+fn same_file(a: &Path, b: &Path) -> bool {
     match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
         (Ok(x), Ok(y)) => x == y,
         _ => a == b,
@@ -246,7 +258,7 @@ fn input<E: std::fmt::Display>(e: E) -> CliError {
     CliError::Input(e.to_string())
 }
 
-fn build(scenario: Option<&std::path::Path>) -> Result<Model, CliError> {
+fn build(scenario: Option<&Path>) -> Result<Model, CliError> {
     let sc = Scenario::load(scenario).map_err(input)?;
     Model::build(&sc).map_err(input)
 }
@@ -319,403 +331,443 @@ fn bench_targets(
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
-        Command::Modes { scenario, json } => {
-            let model = build(scenario.as_deref())?;
-            let tables = modes::mode_tables(&model).map_err(CliError::Runtime)?;
-            emit(json, &tables, || tables.to_text());
-            Ok(())
-        }
-        Command::Run {
-            scenario,
-            output,
-            duration_s,
-            layer_points,
-            json,
-            quiet,
-            from,
-            at,
-            strict,
-        } => {
-            // Without a file: the built-in USR60 start-up, not the bare preset
-            // (the preset's stuck layer does not start at 41 kHz: README).
-            let sc = match scenario.as_deref() {
-                Some(p) => Scenario::from_file(p).map_err(input)?,
-                None => Scenario::default_run(),
-            };
-            let model = Model::build(&sc).map_err(input)?;
-            let mut options = crate::sim::RunOptions::from_model(&model);
-            if let Some(d) = duration_s {
-                if !(d.is_finite() && d > 0.0) {
-                    return Err(CliError::Input(format!(
-                        "--duration-s = {d}: must be a finite number > 0"
-                    )));
-                }
-                model
-                    .scenario
-                    .check_period_bound("--duration-s", d)
-                    .map_err(input)?;
-                options.duration_s = d;
-            }
-            options.strict = strict;
-            if let Some(p) = layer_points {
-                if p < 8 * model.geometry.n_waves {
-                    return Err(CliError::Input(format!(
-                        "--layer-points = {p}: must be >= {} (8 per wave)",
-                        8 * model.geometry.n_waves
-                    )));
-                }
-                options.layer_points = p;
-            }
-            options.show_progress = !quiet;
-            if let Some(file) = &from {
-                if let Some(t) = at {
-                    if !(t.is_finite() && t >= 0.0) {
-                        return Err(CliError::Input(format!(
-                            "--at = {t}: must be a finite time >= 0 (s)"
-                        )));
-                    }
-                }
-                let c = crate::sim::run::read_checkpoint(file, at).map_err(CliError::Input)?;
-                c.compatible(&model, options.layer_points)
-                    .map_err(CliError::Input)?;
-                options.warm_start = Some(c);
-            }
-            let path = output.unwrap_or_else(|| PathBuf::from(&model.scenario.output.path));
-            if from.as_deref().is_some_and(|f| same_file(f, &path)) {
-                return Err(CliError::Input(format!(
-                    "-o {}: the warm start reads that file; write to another",
-                    path.display()
-                )));
-            }
-            let _ = ctrlc::set_handler(|| {
-                crate::sim::run::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst)
-            });
-            let summary = crate::sim::run(&model, &options, &path).map_err(CliError::Runtime)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&summary).expect("serialises")
-                );
-            } else {
-                print_summary(&summary);
-            }
-            match summary.status.as_str() {
-                "completed" => Ok(()),
-                _ => Err(CliError::Runtime(format!(
-                    "run {}: {} (the MCAP file {} holds everything up to then)",
-                    summary.status,
-                    summary.reason.clone().unwrap_or_default(),
-                    summary.output
-                ))),
-            }
-        }
-        Command::Contact {
-            scenario,
-            amplitude_um,
-            speed_rpm,
-            sweep_speed,
-            points,
-            json,
-        } => {
-            let model = build(scenario.as_deref())?;
-            if !(amplitude_um.is_finite() && amplitude_um > 0.0) {
-                return Err(CliError::Input(format!(
-                    "--amplitude-um = {amplitude_um}: must be a finite number > 0"
-                )));
-            }
-            if !speed_rpm.is_finite() {
-                return Err(CliError::Input(format!(
-                    "--speed-rpm = {speed_rpm}: must be a finite number"
-                )));
-            }
-            let report = contact_report(
-                &model,
-                amplitude_um * 1e-6,
-                speed_rpm,
-                sweep_speed,
-                points.max(2),
-            )?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("serialises")
-                );
-            } else {
-                print!("{}", report.to_text());
-            }
-            Ok(())
-        }
+        Command::Modes { scenario, json } => modes_command(scenario.as_deref(), json),
+        Command::Run(args) => run_command(args),
+        Command::Contact(args) => contact_command(args),
         Command::Steady(args) => steady::run(args),
         Command::Study(args) => study::run(args),
-        Command::Analyze {
-            file,
-            from,
-            to,
-            json,
-            write,
-            squeal_threshold_db,
-        } => {
-            for (name, v) in [("--from", from), ("--to", to)] {
-                if let Some(v) = v {
-                    if !(v.is_finite() && v >= 0.0) {
-                        return Err(CliError::Input(format!(
-                            "{name} = {v}: must be a finite time >= 0 (s)"
-                        )));
-                    }
-                }
-            }
-            if let (Some(a), Some(b)) = (from, to) {
-                if b <= a {
-                    return Err(CliError::Input(format!(
-                        "--to = {b} must be later than --from = {a}"
-                    )));
-                }
-            }
-            if !(squeal_threshold_db.is_finite() && squeal_threshold_db < 0.0) {
-                return Err(CliError::Input(format!(
-                    "--squeal-threshold-db = {squeal_threshold_db}: must be finite and < 0 (dB below the main peak)"
-                )));
-            }
-            let options = crate::analysis::AnalysisOptions {
-                from_s: from,
-                to_s: to,
-                squeal_threshold_db,
-                ..Default::default()
-            };
-            let report = crate::analysis::analyze(&file, &options).map_err(CliError::Input)?;
-            emit(json, &report, || report.to_text());
-            if let Some(out) = write {
-                crate::analysis::write_mcap(&report, &out).map_err(CliError::Runtime)?;
-                if !json {
-                    println!("wrote {}", out.display());
-                }
-            }
-            Ok(())
-        }
-        Command::Plot { file, output } => {
-            let dir = output.unwrap_or_else(|| {
-                let stem = file
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().to_string())
-                    .unwrap_or_default();
-                file.with_file_name(format!("{stem}-plots"))
-            });
-            let written = plot::plot_run(&file, &dir).map_err(CliError::Input)?;
-            for w in written {
-                println!("{}", w.display());
-            }
-            Ok(())
-        }
+        Command::Analyze(args) => analyze_command(args),
+        Command::Plot { file, output } => plot_command(&file, output),
         Command::Replay {
             file,
             output,
             quiet,
-        } => {
-            let summary = crate::record::McapSummary::read(&file).map_err(input)?;
-            if let crate::record::SummarySource::Scan { stopped_by } = &summary.source {
-                let last = summary
-                    .time_range_ns
-                    .map_or(0.0, |(_, end)| end as f64 * 1e-9);
-                eprintln!(
-                    "note: {} is truncated (the writer did not finish it; killed?){}: it holds {} complete messages up to t = {last:.6e} s; replaying the recorded scenario in full",
-                    file.display(),
-                    stopped_by
-                        .as_ref()
-                        .map(|w| format!(", it ends early: {w}"))
-                        .unwrap_or_default(),
-                    summary.message_count
-                );
-            }
-            let text = crate::record::read_attachment(&file, "scenario.toml").map_err(input)?;
-            let text = String::from_utf8(text).map_err(|e| {
-                CliError::Input(format!(
-                    "{}: scenario.toml is not UTF-8: {e}",
-                    file.display()
-                ))
-            })?;
-            let sc = Scenario::from_toml_str(&text, &format!("{} (scenario.toml)", file.display()))
-                .map_err(input)?;
-            let model = Model::build(&sc).map_err(input)?;
-            let mut options = crate::sim::RunOptions::from_model(&model);
-            if let Some(meta) = summary.metadata.get("usm") {
-                if let Some(v) = meta.get("usm_version") {
-                    if v != env!("CARGO_PKG_VERSION") {
-                        eprintln!(
-                            "note: recorded with usm {v}, replaying with {}",
-                            env!("CARGO_PKG_VERSION")
-                        );
-                    }
-                }
-                if let Some(p) = meta.get("layer_points").and_then(|v| v.parse().ok()) {
-                    options.layer_points = p;
-                }
-                if let Some(d) = meta.get("duration_s").and_then(|v| v.parse().ok()) {
-                    options.duration_s = d;
-                }
-                if let Some(n) = meta.get("samples_per_period").and_then(|v| v.parse().ok()) {
-                    options.samples_per_period = n;
-                }
-            }
-            // A warm-started run replays from the same checkpoint.
-            if summary.attachment_names().contains(&"warm_start.json") {
-                let bytes =
-                    crate::record::read_attachment(&file, "warm_start.json").map_err(input)?;
-                let c: crate::sim::run::Checkpoint =
-                    serde_json::from_slice(&bytes).map_err(|e| {
-                        CliError::Input(format!("{}: warm_start.json: {e}", file.display()))
-                    })?;
-                options.warm_start = Some(c);
-            }
-            options.show_progress = !quiet;
-            let path = output.unwrap_or_else(|| {
-                let stem = file
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().to_string())
-                    .unwrap_or_default();
-                file.with_file_name(format!("{stem}-replay.mcap"))
-            });
-            let _ = ctrlc::set_handler(|| {
-                crate::sim::run::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst)
-            });
-            let s = crate::sim::run(&model, &options, &path).map_err(CliError::Runtime)?;
-            print_summary(&s);
-            Ok(())
-        }
-        Command::Bench {
-            duration_s,
-            law,
-            scheme,
-            compare,
-            relative_tolerance,
-            targets,
-        } => {
-            let scheme_or_default = match &scheme {
-                Some(s) => bench::parse_scheme(s).map_err(CliError::Input)?,
-                None => crate::scenario::IntegrationMethod::default(),
-            };
-            if targets {
-                return bench_targets(scheme_or_default, relative_tolerance);
-            }
-            let law_name = bench::parse_law(&law).map_err(CliError::Input)?;
-            let scheme = scheme_or_default;
-            let reference = compare
-                .map(|s| bench::parse_scheme(&s))
-                .transpose()
-                .map_err(CliError::Input)?;
-            let sc = bench::scenario(law_name).map_err(CliError::Input)?;
-            let model = Model::build(&sc).map_err(input)?;
-            println!(
-                "usm bench: usr60-dragging, n_waves = {}, N = {}, {} layer points, law {law}, {:.3} ms",
-                model.geometry.n_waves,
-                model.stator_basis.harmonics,
-                crate::sim::RunOptions::from_model(&model).layer_points,
-                duration_s * 1e3
-            );
-            let reference_run = match reference {
-                Some(r) => {
-                    let run =
-                        bench::run_one(law_name, r, duration_s, None).map_err(CliError::Runtime)?;
-                    print!("{}", bench::describe(&run));
-                    Some(run)
-                }
-                None => None,
-            };
-            let run = bench::run_one(law_name, scheme, duration_s, relative_tolerance)
-                .map_err(CliError::Runtime)?;
-            print!("{}", bench::describe(&run));
-            if let Some(reference_run) = &reference_run {
-                print!("{}", bench::compare(reference_run, &run));
-            }
-            let peak = bench::peak_memory_mb();
-            println!(
-                "peak memory {:.1} MB (target: below {} MB for a 100 ms run)",
-                peak,
-                bench::TARGET_PEAK_MB
-            );
-            Ok(())
-        }
+        } => replay_command(&file, output, quiet),
+        Command::Bench(args) => bench_command(args),
         Command::Inspect {
             file,
             topic,
             field,
             every,
-        } => {
-            let summary = crate::record::McapSummary::read(&file).map_err(input)?;
-            println!(
-                "# {}: {} messages, status {:?}",
-                file.display(),
-                summary.message_count,
-                summary.run_status()
-            );
-            if let crate::record::SummarySource::Scan { stopped_by } = &summary.source {
-                println!(
-                    "# truncated: the writer did not finish the file (killed?){}; showing the {} complete messages it holds",
-                    stopped_by
-                        .as_ref()
-                        .map(|w| format!(", it ends early: {w}"))
-                        .unwrap_or_default(),
-                    summary.message_count
+        } => inspect_command(&file, &topic, &field, every),
+        Command::Scenario { command } => scenario_command(command),
+    }
+}
+
+/// `usm modes`.
+fn modes_command(scenario: Option<&Path>, json: bool) -> Result<(), CliError> {
+    let model = build(scenario)?;
+    let tables = modes::mode_tables(&model).map_err(CliError::Runtime)?;
+    emit(json, &tables, || tables.to_text());
+    Ok(())
+}
+
+/// `usm run`: the scenario, the run's options from the flags, the run, its
+/// summary; exit code 1 unless it completed.
+fn run_command(args: RunArgs) -> Result<(), CliError> {
+    // Without a file: the built-in USR60 start-up, not the bare preset
+    // (the preset's stuck layer does not start at 41 kHz: README).
+    let sc = match args.scenario.as_deref() {
+        Some(p) => Scenario::from_file(p).map_err(input)?,
+        None => Scenario::default_run(),
+    };
+    let model = Model::build(&sc).map_err(input)?;
+    let options = run_options(&model, &args)?;
+    let path = args
+        .output
+        .unwrap_or_else(|| PathBuf::from(&model.scenario.output.path));
+    if args.from.as_deref().is_some_and(|f| same_file(f, &path)) {
+        return Err(CliError::Input(format!(
+            "-o {}: the warm start reads that file; write to another",
+            path.display()
+        )));
+    }
+    let summary = simulate(&model, &options, &path)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).expect("serialises")
+        );
+    } else {
+        print_summary(&summary);
+    }
+    match summary.status.as_str() {
+        "completed" => Ok(()),
+        _ => Err(CliError::Runtime(format!(
+            "run {}: {} (the MCAP file {} holds everything up to then)",
+            summary.status,
+            summary.reason.clone().unwrap_or_default(),
+            summary.output
+        ))),
+    }
+}
+
+/// The model's run options with `usm run`'s flags applied, each checked.
+fn run_options(model: &Model, args: &RunArgs) -> Result<crate::sim::RunOptions, CliError> {
+    let mut options = crate::sim::RunOptions::from_model(model);
+    if let Some(d) = args.duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(CliError::Input(format!(
+                "--duration-s = {d}: must be a finite number > 0"
+            )));
+        }
+        model
+            .scenario
+            .check_period_bound("--duration-s", d)
+            .map_err(input)?;
+        options.duration_s = d;
+    }
+    options.strict = args.strict;
+    if let Some(p) = args.layer_points {
+        if p < 8 * model.geometry.n_waves {
+            return Err(CliError::Input(format!(
+                "--layer-points = {p}: must be >= {} (8 per wave)",
+                8 * model.geometry.n_waves
+            )));
+        }
+        options.layer_points = p;
+    }
+    options.show_progress = !args.quiet;
+    if let Some(file) = &args.from {
+        if let Some(t) = args.at {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(CliError::Input(format!(
+                    "--at = {t}: must be a finite time >= 0 (s)"
+                )));
+            }
+        }
+        let c = crate::sim::run::read_checkpoint(file, args.at).map_err(CliError::Input)?;
+        c.compatible(model, options.layer_points)
+            .map_err(CliError::Input)?;
+        options.warm_start = Some(c);
+    }
+    Ok(options)
+}
+
+/// Runs the model into `path`; Ctrl-C ends the run with the file complete.
+fn simulate(
+    model: &Model,
+    options: &crate::sim::RunOptions,
+    path: &Path,
+) -> Result<crate::sim::RunSummary, CliError> {
+    let _ = ctrlc::set_handler(|| {
+        crate::sim::run::INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst)
+    });
+    crate::sim::run(model, options, path).map_err(CliError::Runtime)
+}
+
+/// `FILE`'s sibling named by its stem and `suffix`.
+fn beside(file: &Path, suffix: &str) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    file.with_file_name(format!("{stem}{suffix}"))
+}
+
+/// `, it ends early: WHY` for a truncated file that says why.
+fn ends_early(stopped_by: &Option<String>) -> String {
+    stopped_by
+        .as_ref()
+        .map(|w| format!(", it ends early: {w}"))
+        .unwrap_or_default()
+}
+
+/// `usm contact`.
+fn contact_command(args: ContactArgs) -> Result<(), CliError> {
+    let model = build(args.scenario.as_deref())?;
+    let amplitude_um = args.amplitude_um;
+    if !(amplitude_um.is_finite() && amplitude_um > 0.0) {
+        return Err(CliError::Input(format!(
+            "--amplitude-um = {amplitude_um}: must be a finite number > 0"
+        )));
+    }
+    let speed_rpm = args.speed_rpm;
+    if !speed_rpm.is_finite() {
+        return Err(CliError::Input(format!(
+            "--speed-rpm = {speed_rpm}: must be a finite number"
+        )));
+    }
+    let report = contact_report(
+        &model,
+        amplitude_um * 1e-6,
+        speed_rpm,
+        args.sweep_speed,
+        args.points.max(2),
+    )?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("serialises")
+        );
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
+/// `usm analyze`: the window and threshold checked, the report, and its
+/// MCAP topics with `--write`.
+fn analyze_command(args: AnalyzeArgs) -> Result<(), CliError> {
+    let options = analysis_options(&args)?;
+    let report = crate::analysis::analyze(&args.file, &options).map_err(CliError::Input)?;
+    emit(args.json, &report, || report.to_text());
+    if let Some(out) = args.write {
+        crate::analysis::write_mcap(&report, &out).map_err(CliError::Runtime)?;
+        if !args.json {
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
+
+fn analysis_options(args: &AnalyzeArgs) -> Result<crate::analysis::AnalysisOptions, CliError> {
+    let (from, to) = (args.from, args.to);
+    for (name, v) in [("--from", from), ("--to", to)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CliError::Input(format!(
+                    "{name} = {v}: must be a finite time >= 0 (s)"
+                )));
+            }
+        }
+    }
+    if let (Some(a), Some(b)) = (from, to) {
+        if b <= a {
+            return Err(CliError::Input(format!(
+                "--to = {b} must be later than --from = {a}"
+            )));
+        }
+    }
+    let squeal_threshold_db = args.squeal_threshold_db;
+    if !(squeal_threshold_db.is_finite() && squeal_threshold_db < 0.0) {
+        return Err(CliError::Input(format!(
+            "--squeal-threshold-db = {squeal_threshold_db}: must be finite and < 0 (dB below the main peak)"
+        )));
+    }
+    Ok(crate::analysis::AnalysisOptions {
+        from_s: from,
+        to_s: to,
+        squeal_threshold_db,
+        ..Default::default()
+    })
+}
+
+/// `usm plot`.
+fn plot_command(file: &Path, output: Option<PathBuf>) -> Result<(), CliError> {
+    let dir = output.unwrap_or_else(|| beside(file, "-plots"));
+    let written = plot::plot_run(file, &dir).map_err(CliError::Input)?;
+    for w in written {
+        println!("{}", w.display());
+    }
+    Ok(())
+}
+
+/// `usm replay`: the recorded scenario, the recorded run's options, the run.
+fn replay_command(file: &Path, output: Option<PathBuf>, quiet: bool) -> Result<(), CliError> {
+    let summary = crate::record::McapSummary::read(file).map_err(input)?;
+    if let crate::record::SummarySource::Scan { stopped_by } = &summary.source {
+        let last = summary
+            .time_range_ns
+            .map_or(0.0, |(_, end)| end as f64 * 1e-9);
+        eprintln!(
+            "note: {} is truncated (the writer did not finish it; killed?){}: it holds {} complete messages up to t = {last:.6e} s; replaying the recorded scenario in full",
+            file.display(),
+            ends_early(stopped_by),
+            summary.message_count
+        );
+    }
+    let model = recorded_model(file)?;
+    let mut options = recorded_options(file, &summary, &model)?;
+    options.show_progress = !quiet;
+    let path = output.unwrap_or_else(|| beside(file, "-replay.mcap"));
+    let s = simulate(&model, &options, &path)?;
+    print_summary(&s);
+    Ok(())
+}
+
+/// The model of the scenario attached to a recorded run.
+fn recorded_model(file: &Path) -> Result<Model, CliError> {
+    let text = crate::record::read_attachment(file, "scenario.toml").map_err(input)?;
+    let text = String::from_utf8(text).map_err(|e| {
+        CliError::Input(format!(
+            "{}: scenario.toml is not UTF-8: {e}",
+            file.display()
+        ))
+    })?;
+    let sc = Scenario::from_toml_str(&text, &format!("{} (scenario.toml)", file.display()))
+        .map_err(input)?;
+    Model::build(&sc).map_err(input)
+}
+
+/// The run options a recorded run's metadata and warm start give.
+fn recorded_options(
+    file: &Path,
+    summary: &crate::record::McapSummary,
+    model: &Model,
+) -> Result<crate::sim::RunOptions, CliError> {
+    let mut options = crate::sim::RunOptions::from_model(model);
+    if let Some(meta) = summary.metadata.get("usm") {
+        if let Some(v) = meta.get("usm_version") {
+            if v != env!("CARGO_PKG_VERSION") {
+                eprintln!(
+                    "note: recorded with usm {v}, replaying with {}",
+                    env!("CARGO_PKG_VERSION")
                 );
             }
-            let mut k = 0usize;
-            let mut bad = None;
-            let result = crate::record::for_each_message(&file, Some(&topic), |m| {
-                if k % every.max(1) == 0 {
-                    match m.json::<serde_json::Value>() {
-                        Ok(v) => {
-                            let obj = v.as_object().cloned().unwrap_or_default();
-                            let mut line = format!("{:.9}", m.time_ns as f64 * 1e-9);
-                            for (name, value) in obj.iter() {
-                                if (field.is_empty() && value.is_number()) || field.contains(name) {
-                                    line.push_str(&format!(" {name}={value}"));
-                                }
-                            }
-                            println!("{line}");
-                        }
-                        Err(e) => {
-                            bad = Some(format!("{topic} at {} ns is not JSON: {e}", m.time_ns));
-                            return std::ops::ControlFlow::Break(());
+        }
+        if let Some(p) = meta.get("layer_points").and_then(|v| v.parse().ok()) {
+            options.layer_points = p;
+        }
+        if let Some(d) = meta.get("duration_s").and_then(|v| v.parse().ok()) {
+            options.duration_s = d;
+        }
+        if let Some(n) = meta.get("samples_per_period").and_then(|v| v.parse().ok()) {
+            options.samples_per_period = n;
+        }
+    }
+    // A warm-started run replays from the same checkpoint.
+    if summary.attachment_names().contains(&"warm_start.json") {
+        let bytes = crate::record::read_attachment(file, "warm_start.json").map_err(input)?;
+        let c: crate::sim::run::Checkpoint = serde_json::from_slice(&bytes)
+            .map_err(|e| CliError::Input(format!("{}: warm_start.json: {e}", file.display())))?;
+        options.warm_start = Some(c);
+    }
+    Ok(options)
+}
+
+/// `usm bench`: one run of the scheme, after the reference's with
+/// `--compare`; or every target with `--targets`.
+fn bench_command(args: BenchArgs) -> Result<(), CliError> {
+    let scheme_or_default = match &args.scheme {
+        Some(s) => bench::parse_scheme(s).map_err(CliError::Input)?,
+        None => crate::scenario::IntegrationMethod::default(),
+    };
+    if args.targets {
+        return bench_targets(scheme_or_default, args.relative_tolerance);
+    }
+    let (law, duration_s) = (&args.law, args.duration_s);
+    let law_name = bench::parse_law(law).map_err(CliError::Input)?;
+    let scheme = scheme_or_default;
+    let reference = args
+        .compare
+        .map(|s| bench::parse_scheme(&s))
+        .transpose()
+        .map_err(CliError::Input)?;
+    let sc = bench::scenario(law_name).map_err(CliError::Input)?;
+    let model = Model::build(&sc).map_err(input)?;
+    println!(
+        "usm bench: usr60-dragging, n_waves = {}, N = {}, {} layer points, law {law}, {:.3} ms",
+        model.geometry.n_waves,
+        model.stator_basis.harmonics,
+        crate::sim::RunOptions::from_model(&model).layer_points,
+        duration_s * 1e3
+    );
+    let reference_run = match reference {
+        Some(r) => {
+            let run = bench::run_one(law_name, r, duration_s, None).map_err(CliError::Runtime)?;
+            print!("{}", bench::describe(&run));
+            Some(run)
+        }
+        None => None,
+    };
+    let run = bench::run_one(law_name, scheme, duration_s, args.relative_tolerance)
+        .map_err(CliError::Runtime)?;
+    print!("{}", bench::describe(&run));
+    if let Some(reference_run) = &reference_run {
+        print!("{}", bench::compare(reference_run, &run));
+    }
+    let peak = bench::peak_memory_mb();
+    println!(
+        "peak memory {:.1} MB (target: below {} MB for a 100 ms run)",
+        peak,
+        bench::TARGET_PEAK_MB
+    );
+    Ok(())
+}
+
+/// `usm inspect`: a header, then one line per `every`-th message of `topic`.
+fn inspect_command(
+    file: &Path,
+    topic: &str,
+    field: &[String],
+    every: usize,
+) -> Result<(), CliError> {
+    let summary = crate::record::McapSummary::read(file).map_err(input)?;
+    println!(
+        "# {}: {} messages, status {:?}",
+        file.display(),
+        summary.message_count,
+        summary.run_status()
+    );
+    if let crate::record::SummarySource::Scan { stopped_by } = &summary.source {
+        println!(
+            "# truncated: the writer did not finish the file (killed?){}; showing the {} complete messages it holds",
+            ends_early(stopped_by),
+            summary.message_count
+        );
+    }
+    let mut k = 0usize;
+    let mut bad = None;
+    let result = crate::record::for_each_message(file, Some(topic), |m| {
+        if k % every.max(1) == 0 {
+            match m.json::<serde_json::Value>() {
+                Ok(v) => {
+                    let obj = v.as_object().cloned().unwrap_or_default();
+                    let mut line = format!("{:.9}", m.time_ns as f64 * 1e-9);
+                    for (name, value) in obj.iter() {
+                        if (field.is_empty() && value.is_number()) || field.contains(name) {
+                            line.push_str(&format!(" {name}={value}"));
                         }
                     }
+                    println!("{line}");
                 }
-                k += 1;
-                std::ops::ControlFlow::Continue(())
-            });
-            if let Some(b) = bad {
-                return Err(CliError::Input(b));
+                Err(e) => {
+                    bad = Some(format!("{topic} at {} ns is not JSON: {e}", m.time_ns));
+                    return std::ops::ControlFlow::Break(());
+                }
             }
-            match result {
-                Ok(_) => {}
-                // A truncated file: what it holds was printed; the header said so.
-                Err(_) if matches!(summary.source, crate::record::SummarySource::Scan { .. }) => {}
-                Err(e) => return Err(input(e)),
+        }
+        k += 1;
+        std::ops::ControlFlow::Continue(())
+    });
+    if let Some(b) = bad {
+        return Err(CliError::Input(b));
+    }
+    match result {
+        Ok(_) => {}
+        // A truncated file: what it holds was printed; the header said so.
+        Err(_) if matches!(summary.source, crate::record::SummarySource::Scan { .. }) => {}
+        Err(e) => return Err(input(e)),
+    }
+    Ok(())
+}
+
+/// `usm scenario check | show | reference`.
+fn scenario_command(command: ScenarioCommand) -> Result<(), CliError> {
+    match command {
+        ScenarioCommand::Check { file, json } => {
+            let model = build(Some(&file))?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&model.parameters).expect("serialises")
+                );
+            } else {
+                println!("{}: valid", file.display());
+                print!("{}", model.parameters.to_table());
             }
             Ok(())
         }
-        Command::Scenario { command } => match command {
-            ScenarioCommand::Check { file, json } => {
-                let model = build(Some(&file))?;
-                if json {
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&model.parameters).expect("serialises")
-                    );
-                } else {
-                    println!("{}: valid", file.display());
-                    print!("{}", model.parameters.to_table());
-                }
-                Ok(())
-            }
-            ScenarioCommand::Reference => {
-                print!("{}", reference_markdown());
-                Ok(())
-            }
-            ScenarioCommand::Show { preset } => {
-                let sc = Scenario::preset(&preset).map_err(input)?;
-                print!("{}", preset_toml(&sc));
-                Ok(())
-            }
-        },
+        ScenarioCommand::Reference => {
+            print!("{}", reference_markdown());
+            Ok(())
+        }
+        ScenarioCommand::Show { preset } => {
+            let sc = Scenario::preset(&preset).map_err(input)?;
+            print!("{}", preset_toml(&sc));
+            Ok(())
+        }
     }
 }
 

@@ -270,17 +270,7 @@ fn branch_stability(
 
 pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     let model = load_model(args.scenario.as_deref())?;
-    let mut op = OperatingPoint::from_scenario(&model.scenario);
-    if let Some(f) = args.frequency_hz {
-        op.frequency_hz = f;
-    }
-    if let Some(v) = args.speed_rpm {
-        op.load = SteadyLoad::Speed { speed_rpm: v };
-    }
-    if let Some(t) = args.torque_nm {
-        op.load = SteadyLoad::Torque { torque_nm: t };
-    }
-    op.validate().map_err(super::input)?;
+    let op = operating_point(&model, &args)?;
     let floquet_options = stability_options(&args)?;
     if args.points < 2 {
         return Err(CliError::Input(format!(
@@ -288,16 +278,7 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             args.points
         )));
     }
-    let direction = match args.direction.as_deref() {
-        None => None,
-        Some("down") => Some(-1.0),
-        Some("up") => Some(1.0),
-        Some(d) => {
-            return Err(CliError::Input(format!(
-                "--direction = {d}: allowed down or up"
-            )))
-        }
-    };
+    let direction = sweep_direction(args.direction.as_deref())?;
     let mut solver = SteadySolver::new(&model, SteadyOptions::default()).map_err(super::input)?;
     if args.bench {
         return bench(&mut solver, &op);
@@ -308,86 +289,15 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
         .iter()
         .map(|p| Reference::read(p))
         .collect::<Result<Vec<_>, _>>()?;
-    let sweep = match (&args.sweep_speed, &args.sweep_frequency) {
-        (Some(s), _) => Some((Parameter::SpeedRpm, parse_range("--sweep-speed", s)?)),
-        (None, Some(s)) => Some((Parameter::FrequencyHz, parse_range("--sweep-frequency", s)?)),
-        _ => None,
+    let Some(SweepRange {
+        parameter,
+        start: a,
+        end: b,
+    }) = sweep_range(&args)?
+    else {
+        return single_point(&model, &mut solver, &op, &floquet_options, &args);
     };
-    let Some((parameter, (a, b))) = sweep else {
-        let st = solve_point(&mut solver, &op)?;
-        if let Some(csv) = &args.csv {
-            write_csv(csv, &[(0.0, false, &st.report)], "point")?;
-        }
-        if let Some(file) = &args.write_scenario {
-            let mut sc = st.scenario(&model.scenario);
-            let name = model.scenario.name.as_deref().unwrap_or("scenario");
-            sc.name = Some(format!("{name}-steady"));
-            sc.description = Some(format!(
-                "{name} started on its steady state at {} Hz (usm steady --write-scenario)",
-                op.frequency_hz
-            ));
-            let text = toml::to_string(&sc).map_err(runtime)?;
-            std::fs::write(file, text)
-                .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", file.display())))?;
-            if !args.json {
-                println!("wrote {}", file.display());
-            }
-        }
-        if args.stability {
-            let stability = stability_of(&model, &st, &floquet_options)?;
-            #[derive(serde::Serialize)]
-            struct PointWithStability<'a> {
-                #[serde(flatten)]
-                report: &'a SteadyReport,
-                stability: &'a StabilityReport,
-            }
-            let out = PointWithStability {
-                report: &st.report,
-                stability: &stability,
-            };
-            super::emit(args.json, &out, || {
-                point_text(&st.report) + &stability_text(&stability)
-            });
-            return Ok(());
-        }
-        super::emit(args.json, &st.report, || point_text(&st.report));
-        return Ok(());
-    };
-    // The start of the sweep: a frequency sweep starts at A found as a single
-    // point is (swept down from above); a speed sweep continues the
-    // scenario's point in speed to A first.
-    let mut start_op = op;
-    let start = match parameter {
-        Parameter::FrequencyHz => {
-            start_op.frequency_hz = a;
-            solve_point(&mut solver, &start_op)?
-        }
-        Parameter::SpeedRpm => {
-            let st = solve_point(&mut solver, &op)?;
-            start_op.load = SteadyLoad::Speed {
-                speed_rpm: st.report.speed_rpm,
-            };
-            if st.report.speed_rpm == a {
-                st
-            } else {
-                let to_a = sweep_options(parameter, st.report.speed_rpm, a, args.points);
-                let b = solver
-                    .continuation(&start_op, &to_a, Some(&st.unknowns))
-                    .map_err(runtime)?;
-                let last = b.points.last().expect("a branch has points");
-                if last.parameter != a {
-                    return Err(CliError::Runtime(format!(
-                        "the branch through the scenario's point folds back at {:.4} rpm before the sweep start {a} rpm",
-                        last.parameter
-                    )));
-                }
-                start_op.load = SteadyLoad::Speed { speed_rpm: a };
-                solver
-                    .solve(&start_op, Some(&last.unknowns))
-                    .map_err(runtime)?
-            }
-        }
-    };
+    let (start_op, start) = sweep_start(&mut solver, op, parameter, a, args.points)?;
     let o = sweep_options(parameter, a, b, args.points);
     let branch = solver
         .continuation(&start_op, &o, Some(&start.unknowns))
@@ -409,9 +319,187 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
     } else {
         Vec::new()
     };
-    let out = SweepOutput {
+    let out = sweep_output(
+        &branch,
+        parameter,
+        args.direction.as_deref(),
+        jumps,
+        stability,
+    );
+    if let Some(csv) = &args.csv {
+        write_csv(csv, &out.points, parameter.name())?;
+    }
+    if let Some(dir) = &args.plot {
+        write_plots(&branch, &out, &references, dir, args.json)?;
+    }
+    super::emit(args.json, &out, || sweep_text(&out));
+    Ok(())
+}
+
+/// The scenario's operating point with the flags' frequency and load, checked.
+fn operating_point(model: &Model, args: &SteadyArgs) -> Result<OperatingPoint, CliError> {
+    let mut op = OperatingPoint::from_scenario(&model.scenario);
+    if let Some(f) = args.frequency_hz {
+        op.frequency_hz = f;
+    }
+    if let Some(v) = args.speed_rpm {
+        op.load = SteadyLoad::Speed { speed_rpm: v };
+    }
+    if let Some(t) = args.torque_nm {
+        op.load = SteadyLoad::Torque { torque_nm: t };
+    }
+    op.validate().map_err(super::input)?;
+    Ok(op)
+}
+
+/// `--direction`: -1 down, +1 up.
+fn sweep_direction(direction: Option<&str>) -> Result<Option<f64>, CliError> {
+    match direction {
+        None => Ok(None),
+        Some("down") => Ok(Some(-1.0)),
+        Some("up") => Ok(Some(1.0)),
+        Some(d) => Err(CliError::Input(format!(
+            "--direction = {d}: allowed down or up"
+        ))),
+    }
+}
+
+/// A sweep of `parameter` from `start` to `end`.
+struct SweepRange {
+    parameter: Parameter,
+    start: f64,
+    end: f64,
+}
+
+/// The sweep the flags ask for, if any.
+fn sweep_range(args: &SteadyArgs) -> Result<Option<SweepRange>, CliError> {
+    let sweep = match (&args.sweep_speed, &args.sweep_frequency) {
+        (Some(s), _) => Some((Parameter::SpeedRpm, parse_range("--sweep-speed", s)?)),
+        (None, Some(s)) => Some((Parameter::FrequencyHz, parse_range("--sweep-frequency", s)?)),
+        _ => None,
+    };
+    Ok(sweep.map(|(parameter, (start, end))| SweepRange {
+        parameter,
+        start,
+        end,
+    }))
+}
+
+/// One operating point: solved, written as CSV and as a scenario if asked,
+/// printed with its stability if asked.
+fn single_point(
+    model: &Model,
+    solver: &mut SteadySolver,
+    op: &OperatingPoint,
+    floquet_options: &StabilityOptions,
+    args: &SteadyArgs,
+) -> Result<(), CliError> {
+    let st = solve_point(solver, op)?;
+    if let Some(csv) = &args.csv {
+        write_csv(csv, &[(0.0, false, &st.report)], "point")?;
+    }
+    if let Some(file) = &args.write_scenario {
+        write_steady_scenario(model, &st, op, file)?;
+        if !args.json {
+            println!("wrote {}", file.display());
+        }
+    }
+    if args.stability {
+        let stability = stability_of(model, &st, floquet_options)?;
+        #[derive(serde::Serialize)]
+        struct PointWithStability<'a> {
+            #[serde(flatten)]
+            report: &'a SteadyReport,
+            stability: &'a StabilityReport,
+        }
+        let out = PointWithStability {
+            report: &st.report,
+            stability: &stability,
+        };
+        super::emit(args.json, &out, || {
+            point_text(&st.report) + &stability_text(&stability)
+        });
+        return Ok(());
+    }
+    super::emit(args.json, &st.report, || point_text(&st.report));
+    Ok(())
+}
+
+/// `--write-scenario`: the scenario started on the steady state `st`.
+fn write_steady_scenario(
+    model: &Model,
+    st: &crate::steady::SteadyState,
+    op: &OperatingPoint,
+    file: &Path,
+) -> Result<(), CliError> {
+    let mut sc = st.scenario(&model.scenario);
+    let name = model.scenario.name.as_deref().unwrap_or("scenario");
+    sc.name = Some(format!("{name}-steady"));
+    sc.description = Some(format!(
+        "{name} started on its steady state at {} Hz (usm steady --write-scenario)",
+        op.frequency_hz
+    ));
+    let text = toml::to_string(&sc).map_err(runtime)?;
+    std::fs::write(file, text)
+        .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", file.display())))
+}
+
+/// The start of the sweep at `a`: a frequency sweep starts at A found as a
+/// single point is (swept down from above); a speed sweep continues the
+/// scenario's point in speed to A first.
+fn sweep_start(
+    solver: &mut SteadySolver,
+    op: OperatingPoint,
+    parameter: Parameter,
+    a: f64,
+    points: usize,
+) -> Result<(OperatingPoint, crate::steady::SteadyState), CliError> {
+    let mut start_op = op;
+    let start = match parameter {
+        Parameter::FrequencyHz => {
+            start_op.frequency_hz = a;
+            solve_point(solver, &start_op)?
+        }
+        Parameter::SpeedRpm => {
+            let st = solve_point(solver, &op)?;
+            start_op.load = SteadyLoad::Speed {
+                speed_rpm: st.report.speed_rpm,
+            };
+            if st.report.speed_rpm == a {
+                st
+            } else {
+                let to_a = sweep_options(parameter, st.report.speed_rpm, a, points);
+                let b = solver
+                    .continuation(&start_op, &to_a, Some(&st.unknowns))
+                    .map_err(runtime)?;
+                let last = b.points.last().expect("a branch has points");
+                if last.parameter != a {
+                    return Err(CliError::Runtime(format!(
+                        "the branch through the scenario's point folds back at {:.4} rpm before the sweep start {a} rpm",
+                        last.parameter
+                    )));
+                }
+                start_op.load = SteadyLoad::Speed { speed_rpm: a };
+                solver
+                    .solve(&start_op, Some(&last.unknowns))
+                    .map_err(runtime)?
+            }
+        }
+    };
+    Ok((start_op, start))
+}
+
+/// The sweep's printed and serialized result.
+fn sweep_output<'a>(
+    branch: &'a Branch,
+    parameter: Parameter,
+    direction: Option<&'a str>,
+    jumps: Vec<Jump>,
+    stability: Vec<PointStability>,
+) -> SweepOutput<'a> {
+    SweepOutput {
         parameter: parameter.name(),
-        direction: args.direction.as_deref(),
+        direction,
         turning_points: branch
             .turning_points
             .iter()
@@ -427,28 +515,32 @@ pub(super) fn run(args: SteadyArgs) -> Result<(), CliError> {
             .collect(),
         closed: branch.closed,
         largest_torque: match parameter {
-            Parameter::SpeedRpm => LargestTorque::of(&branch),
+            Parameter::SpeedRpm => LargestTorque::of(branch),
             Parameter::FrequencyHz => None,
         },
         stability,
-    };
-    if let Some(csv) = &args.csv {
-        write_csv(csv, &out.points, parameter.name())?;
     }
-    if let Some(dir) = &args.plot {
-        let stable: Vec<Option<bool>> = out.stability.iter().map(|s| s.stable).collect();
-        let growth: Vec<Option<f64>> = out
-            .stability
-            .iter()
-            .map(|s| s.largest_growth_rate_per_s)
-            .collect();
-        for f in plot_branch(&branch, &stable, &growth, &references, dir)? {
-            if !args.json {
-                println!("wrote {}", f.display());
-            }
+}
+
+/// `--plot`: the branch's figures with their stability and references.
+fn write_plots(
+    branch: &Branch,
+    out: &SweepOutput,
+    references: &[Reference],
+    dir: &Path,
+    json: bool,
+) -> Result<(), CliError> {
+    let stable: Vec<Option<bool>> = out.stability.iter().map(|s| s.stable).collect();
+    let growth: Vec<Option<f64>> = out
+        .stability
+        .iter()
+        .map(|s| s.largest_growth_rate_per_s)
+        .collect();
+    for f in plot_branch(branch, &stable, &growth, references, dir)? {
+        if !json {
+            println!("wrote {}", f.display());
         }
     }
-    super::emit(args.json, &out, || sweep_text(&out));
     Ok(())
 }
 

@@ -9,6 +9,7 @@ pub mod admittance;
 pub mod basis;
 pub mod matrices;
 pub mod modes;
+mod parameter_table;
 pub mod params;
 pub mod piezo;
 pub mod quadrature;
@@ -22,7 +23,9 @@ pub use matrices::StructuralMatrices;
 pub use params::{Origin, ResolvedParameters};
 pub use piezo::PiezoCoupling;
 
-use crate::scenario::{Scenario, ScenarioError, MOTOR_PARAMETERS, OVERRIDE_PARAMETERS};
+use crate::scenario::{
+    ElectrodeShape, ModelSection, MotorParameters, OverridesSection, Scenario, ScenarioError,
+};
 
 /// Geometry of the model strip.
 #[derive(Debug, Clone)]
@@ -159,202 +162,53 @@ fn check_drive_frequencies(
 }
 
 impl Model {
-    /// Resolves parameters, calibrates and assembles everything.
+    /// Resolves parameters, calibrates and assembles everything, stage by
+    /// stage: geometry and bases, the stator's stack and piezo coupling, its
+    /// modulus (calibrated or not), the beam sections and the layer, the
+    /// matrices, the preloaded equilibrium, the parameter table, then the
+    /// modal damping and the imperfections. A stage's error stops the build.
     pub fn build(scenario: &Scenario) -> Result<Self, ModelError> {
         scenario.validate()?;
         let (p, set) = scenario.motor_parameters()?;
-        let mut resolved = ResolvedParameters::default();
-        let origin_of = |name: &str| {
-            if set.contains(&name) {
-                Origin::Scenario
-            } else {
-                Origin::Preset
-            }
-        };
-
-        let m = &scenario.model;
-        let ring_waves = m.ring_waves as usize;
-        let n_waves = m.n_waves as usize;
-        let wavelength_m = 2.0 * PI * p.contact_radius_m / ring_waves as f64;
-        let geometry = Geometry {
-            ring_waves,
-            n_waves,
-            contact_radius_m: p.contact_radius_m,
-            strip_width_m: p.strip_width_m,
-            wavelength_m,
-            model_length_m: n_waves as f64 * wavelength_m,
-            ring_fraction: n_waves as f64 / ring_waves as f64,
-        };
-        let stator_basis = FourierBasis::new(geometry.model_length_m, m.harmonics as usize);
-        let rotor_basis = FourierBasis::new(
-            geometry.model_length_m,
-            m.rotor_harmonics.unwrap_or(m.harmonics) as usize,
-        );
-
-        // Stator section: substrate h_s over piezo h_p, equal stiffness (seed 2.118),
-        // so the neutral axis is at mid-height of H = h_s + h_p.
         let o = &scenario.overrides;
-        let h_total = p.stator_height_m + p.piezo_height_m;
-        let z_top = 0.5 * h_total;
-        let z_piezo_top = -0.5 * h_total + p.piezo_height_m;
-        let cube = |a: f64, b: f64| (b.powi(3) - a.powi(3)) / 3.0;
-        let stator_mass = o.stator_mass_per_area_kg_m2.unwrap_or(
-            p.stator_density_kg_m3 * p.stator_height_m + p.piezo_density_kg_m3 * p.piezo_height_m,
-        );
-        let stator_rotary = o.stator_rotary_inertia_kg.unwrap_or(
-            p.stator_density_kg_m3 * cube(z_piezo_top, z_top)
-                + p.piezo_density_kg_m3 * cube(-z_top, z_piezo_top),
-        );
-        let piezo_layer = piezo::PiezoLayer {
-            h31_n_c: p.piezo_h31_n_c,
-            beta33_m_f: p.piezo_beta33_m_f,
-            height_m: p.piezo_height_m,
-            mid_plane_m: -0.5 * h_total + 0.5 * p.piezo_height_m,
-            strip_width_m: p.strip_width_m,
-        };
-        let profiles = piezo::electrode_profiles(m.electrode_shape, n_waves, &stator_basis);
-        let mut piezo = piezo::build_coupling(&piezo_layer, profiles, &stator_basis);
-
-        // Calibration: E_s such that the free stator's operating mode (electrodes
-        // short-circuited, i.e. with the correction) is at the target.
+        let geometry = strip_geometry(&scenario.model, &p);
+        let n_waves = geometry.n_waves;
         let k_op = geometry.operating_wave_number();
-        let i_section = h_total.powi(3) / 12.0;
-        let mut youngs = p.stator_youngs_modulus_pa;
-        let mut youngs_origin = origin_of("stator_youngs_modulus_pa");
-        let mut calibration = None;
-        let cal = &scenario.calibration;
-        if cal.enabled {
-            if let Some(d) = o.stator_bending_stiffness_n_m {
-                return Err(ScenarioError::new(format!(
-                    "overrides.stator_bending_stiffness_n_m = {d}: conflicts with calibration.enabled = true \
-                     (calibration adjusts the stator bending stiffness); set calibration.enabled = false or remove the override"
-                )));
-            }
-            let omega = 2.0 * PI * cal.stator_frequency_hz;
-            let modal_mass = stator_mass + stator_rotary * k_op * k_op;
-            let needed = (omega * omega * modal_mass - p.stator_foundation_stiffness_n_m3)
-                / k_op.powi(4)
-                - piezo.bending_correction_n_m;
-            if needed <= 0.0 {
-                return Err(ScenarioError::field(
-                    "calibration.stator_frequency_hz",
-                    cal.stator_frequency_hz,
-                    "high enough that the stator needs a positive bending stiffness",
-                ));
-            }
-            let calibrated = needed / i_section;
-            calibration = Some(Calibration {
-                target_hz: cal.stator_frequency_hz,
-                youngs_modulus_before_pa: youngs,
-                youngs_modulus_after_pa: calibrated,
-            });
-            youngs = calibrated;
-            youngs_origin = Origin::Calibrated;
-        }
-        let stator_bending_d = o.stator_bending_stiffness_n_m.unwrap_or(youngs * i_section);
-
-        // Stator damping: viscous per area giving quality factor Q at the operating mode.
-        let omega_op_sq = (stator_bending_d + piezo.bending_correction_n_m) * k_op.powi(4)
-            + p.stator_foundation_stiffness_n_m3;
-        let omega_op = (omega_op_sq / (stator_mass + stator_rotary * k_op * k_op)).sqrt();
-        let stator_damping =
-            omega_op * (stator_mass + stator_rotary * k_op * k_op) / p.stator_quality_factor;
-
-        let stator = BeamSection {
-            mass_per_area_kg_m2: stator_mass,
-            rotary_inertia_kg: stator_rotary,
-            bending_stiffness_n_m: stator_bending_d,
-            foundation_stiffness_n_m3: p.stator_foundation_stiffness_n_m3,
-            foundation_damping_ns_m3: stator_damping,
-            contact_offset_m: z_top,
-        };
-
-        // Rotor: substrate h_r with the layer below it; neutral axis at the
-        // substrate's mid-plane (h_c << h_r, seed 2.126).
-        let hr2 = 0.5 * p.rotor_height_m;
-        let rotor_mass = o.rotor_mass_per_area_kg_m2.unwrap_or(
-            p.rotor_density_kg_m3 * p.rotor_height_m + p.layer_density_kg_m3 * p.layer_height_m,
-        );
-        let rotor_rotary = o.rotor_rotary_inertia_kg.unwrap_or(
-            p.rotor_density_kg_m3 * cube(-hr2, hr2)
-                + p.layer_density_kg_m3 * cube(-hr2 - p.layer_height_m, -hr2),
-        );
-        let rotor = BeamSection {
-            mass_per_area_kg_m2: rotor_mass,
-            rotary_inertia_kg: rotor_rotary,
-            bending_stiffness_n_m: o
-                .rotor_bending_stiffness_n_m
-                .unwrap_or(p.rotor_youngs_modulus_pa * p.rotor_height_m.powi(3) / 12.0),
-            foundation_stiffness_n_m3: p.rotor_foundation_stiffness_n_m3,
-            foundation_damping_ns_m3: p.rotor_foundation_damping_ns_m3,
-            contact_offset_m: hr2 + p.layer_height_m,
-        };
-
-        // Layer: thin bonded layer, plane strain: constrained modulus in
-        // compression, shear modulus in shear (seed 2.133-2.135 with S11 ~ 0).
-        let nu = p.layer_poisson_ratio;
-        let constrained = p.layer_youngs_modulus_pa * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu));
-        let shear = p.layer_youngs_modulus_pa / (2.0 * (1.0 + nu));
-        // A rough interface in series with the bulk layer: an exponential
-        // asperity law's stiffness p / sigma*, taken at the nominal pressure.
-        let bulk_normal_stiffness = constrained / p.layer_height_m;
-        let nominal_pressure_pa =
-            scenario.preload.force_n / (2.0 * PI * p.contact_radius_m * p.strip_width_m);
-        let interface_compliance = p.interface_roughness_m / nominal_pressure_pa;
-        let layer = LayerProperties {
-            normal_stiffness_n_m3: o
-                .layer_normal_stiffness_n_m3
-                .unwrap_or(1.0 / (1.0 / bulk_normal_stiffness + interface_compliance)),
-            shear_stiffness_n_m3: o
-                .layer_shear_stiffness_n_m3
-                .unwrap_or(shear / p.layer_height_m),
-            relaxation_time_s: p.layer_relaxation_time_s,
-        };
-
         let s = geometry.strip_width_m;
-        let mut stator = stator;
+        let (stator_basis, rotor_basis) = fourier_bases(&scenario.model, &geometry);
+
+        let stack = stator_stack(&p, o);
+        let piezo = piezo_coupling(
+            &p,
+            &stack,
+            scenario.model.electrode_shape,
+            n_waves,
+            &stator_basis,
+        );
+        let mut modulus = stator_modulus(scenario, &p, &set, &stack, &piezo, k_op)?;
+        let (mut stator, operating_mode_rad_s) =
+            stator_section(&p, o, &stack, &modulus, &piezo, k_op);
+        let rotor = rotor_section(&p, o);
+        let (layer, layer_derivation) = contact_layer(&p, o, scenario.preload.force_n);
+
         let mut stator_matrices = matrices::beam_matrices(&stator_basis, &stator, s);
         stator_matrices.stiffness += &piezo.stiffness_correction;
-        // Non-uniform electrodes (segmented) make the correction non-uniform:
-        // refine E_s by Newton steps on the operating pair's mean omega^2,
-        // which is linear in the bending stiffness.
-        if let Some(cal) = calibration.as_mut() {
-            if !piezo.is_uniform() {
-                let unit = matrices::bending_unit(&stator_basis, s);
-                let target = (2.0 * PI * cal.target_hz).powi(2);
-                for _ in 0..8 {
-                    let pair = modes::harmonic_pair(
-                        &stator_matrices.stiffness,
-                        &stator_matrices.mass,
-                        &stator_basis,
-                        n_waves,
-                        &unit,
-                    )
-                    .map_err(ScenarioError::new)?;
-                    let mean = 0.5 * (pair[0].0 + pair[1].0);
-                    let slope = 0.5 * (pair[0].1 + pair[1].1);
-                    let delta_d = (target - mean) / slope;
-                    stator.bending_stiffness_n_m += delta_d;
-                    stator_matrices.stiffness += &unit * delta_d;
-                    if delta_d.abs() < 1e-15 * stator.bending_stiffness_n_m {
-                        break;
-                    }
-                }
-                youngs = stator.bending_stiffness_n_m / i_section;
-                cal.youngs_modulus_after_pa = youngs;
-            }
+        if !piezo.is_uniform() {
+            refine_for_electrodes(
+                &stator_basis,
+                n_waves,
+                s,
+                &mut stator,
+                &mut stator_matrices,
+                &mut modulus,
+            )?;
         }
-        let stator_bending_d = stator.bending_stiffness_n_m;
         check_drive_frequencies(scenario, &stator_matrices)?;
-        let mut rotor_matrices = matrices::beam_matrices(&rotor_basis, &rotor, s);
+        let rotor_matrices = matrices::beam_matrices(&rotor_basis, &rotor, s);
 
-        let ring_fraction = geometry.ring_fraction;
-        let rotor_rigid_mass_kg = (p.rotor_moment_of_inertia_kg_m2 + p.attached_inertia_kg_m2)
-            / (p.contact_radius_m * p.contact_radius_m)
-            * ring_fraction;
-        let model_preload_n = scenario.preload.force_n * ring_fraction;
-
-        let static_state = matrices::static_equilibrium(
+        let rotor_rigid_mass_kg = rotor_rigid_mass_kg(&p, geometry.ring_fraction);
+        let model_preload_n = scenario.preload.force_n * geometry.ring_fraction;
+        let static_state = preloaded_equilibrium(
             &stator_basis,
             &rotor_basis,
             &stator_matrices,
@@ -362,321 +216,12 @@ impl Model {
             &layer,
             s,
             model_preload_n,
-        )
-        .ok_or_else(|| {
-            ScenarioError::new(
-                "the static equilibrium under the preload has no finite solution: the stiffnesses (stator foundation, contact layer, rotor and its disc spring) are singular or overflow together; check the [motor] and [overrides] values",
-            )
-        })?;
-        // The Kelvin-Voigt layer is linear only for compressions well below
-        // its height; one beyond it is outside the model.
-        if static_state.layer_compression_m >= p.layer_height_m {
-            let limit =
-                scenario.preload.force_n * p.layer_height_m / static_state.layer_compression_m;
-            return Err(ScenarioError::field(
-                "preload.force_n",
-                scenario.preload.force_n,
-                &format!(
-                    "below {limit:.4e} N: this preload compresses the {:e} m contact layer by {:.3e} m, beyond its height",
-                    p.layer_height_m, static_state.layer_compression_m
-                ),
-            ));
-        }
-
-        // Resolved parameter table.
-        for (name, value) in p.values() {
-            let spec = MOTOR_PARAMETERS
-                .iter()
-                .find(|s| s.name == name)
-                .expect("declared");
-            let (v, origin, note) = if name == "stator_youngs_modulus_pa" {
-                let note = match calibration {
-                    Some(c) => format!(
-                        "calibrated from {:.4e} Pa so that the free stator's operating mode is at {} Hz",
-                        c.youngs_modulus_before_pa, c.target_hz
-                    ),
-                    None => spec.source.to_string(),
-                };
-                (youngs, youngs_origin, note)
-            } else {
-                (value, origin_of(name), spec.source.to_string())
-            };
-            resolved.push(format!("motor.{name}"), v, spec.unit, origin, note);
-        }
-        for (name, value) in o.set_values() {
-            let spec = OVERRIDE_PARAMETERS
-                .iter()
-                .find(|s| s.name == name)
-                .expect("declared");
-            resolved.push(
-                format!("overrides.{name}"),
-                value,
-                spec.unit,
-                Origin::Scenario,
-                spec.source,
-            );
-        }
-        // A model value equal to the preset's counts as the preset's.
-        let d = crate::scenario::ModelSection::default();
-        let pick = |same: bool| {
-            if same {
-                Origin::Preset
-            } else {
-                Origin::Scenario
-            }
-        };
-        resolved.push(
-            "model.ring_waves",
-            ring_waves as f64,
-            "1",
-            pick(m.ring_waves == d.ring_waves),
-            "waves on the full USR60 ring (9 nodal diameters, Section 4.2.1)",
-        );
-        resolved.push(
-            "model.n_waves",
-            n_waves as f64,
-            "1",
-            pick(m.n_waves == d.n_waves),
-            "waves over the model length (seed computes with 3)",
-        );
-        resolved.push(
-            "model.harmonics",
-            stator_basis.harmonics as f64,
-            "1",
-            pick(m.harmonics == d.harmonics),
-            "Fourier harmonics N (seed: 15)",
-        );
-        resolved.push(
-            "model.rotor_harmonics",
-            rotor_basis.harmonics as f64,
-            "1",
-            if m.rotor_harmonics.is_some() {
-                Origin::Scenario
-            } else {
-                Origin::Derived
-            },
-            "rotor harmonics (the stator's unless set)",
-        );
-        let derived = [
-            (
-                "geometry.wavelength_m",
-                wavelength_m,
-                "m",
-                "2 pi r / ring_waves",
-            ),
-            (
-                "geometry.model_length_m",
-                geometry.model_length_m,
-                "m",
-                "n_waves * wavelength",
-            ),
-            (
-                "geometry.ring_fraction",
-                ring_fraction,
-                "1",
-                "n_waves / ring_waves",
-            ),
-            (
-                "stator.total_height_m",
-                h_total,
-                "m",
-                "h_s + h_p (Bernoulli-Euler beam, neutral axis at mid-height)",
-            ),
-            (
-                "stator.mass_per_area_kg_m2",
-                stator_mass,
-                "kg/m^2",
-                if o.stator_mass_per_area_kg_m2.is_some() {
-                    "override"
-                } else {
-                    "rho_s h_s + rho_p h_p"
-                },
-            ),
-            (
-                "stator.rotary_inertia_kg",
-                stator_rotary,
-                "kg",
-                if o.stator_rotary_inertia_kg.is_some() {
-                    "override"
-                } else {
-                    "integral of rho z^2 dz"
-                },
-            ),
-            (
-                "stator.bending_stiffness_n_m",
-                stator_bending_d,
-                "N m",
-                if o.stator_bending_stiffness_n_m.is_some() {
-                    "override"
-                } else {
-                    "E_s (h_s + h_p)^3 / 12"
-                },
-            ),
-            (
-                "stator.piezo_bending_correction_n_m",
-                piezo.bending_correction_n_m,
-                "N m",
-                "-(h31^2/beta33) h_p z_m^2 under the electrodes (short circuit vs constant D)",
-            ),
-            (
-                "stator.piezo_coupling_c_m",
-                piezo.coupling_c_m,
-                "C/m",
-                "h31 z_m / beta33, z_m = -h_s/2",
-            ),
-            (
-                "stator.surface_offset_m",
-                stator.contact_offset_m,
-                "m",
-                "(h_s + h_p)/2, stator surface above its neutral axis",
-            ),
-            (
-                "stator.damping_ns_m3",
-                stator_damping,
-                "N s/m^3",
-                "omega_op (m + I k^2) / Q",
-            ),
-            (
-                "stator.operating_mode_hz",
-                omega_op / (2.0 * PI),
-                "Hz",
-                "free stator, electrodes short-circuited",
-            ),
-            (
-                "rotor.mass_per_area_kg_m2",
-                rotor_mass,
-                "kg/m^2",
-                if o.rotor_mass_per_area_kg_m2.is_some() {
-                    "override"
-                } else {
-                    "rho_r h_r + rho_rc h_c"
-                },
-            ),
-            (
-                "rotor.rotary_inertia_kg",
-                rotor_rotary,
-                "kg",
-                if o.rotor_rotary_inertia_kg.is_some() {
-                    "override"
-                } else {
-                    "integral of rho z^2 dz about the rotor mid-plane"
-                },
-            ),
-            (
-                "rotor.bending_stiffness_n_m",
-                rotor.bending_stiffness_n_m,
-                "N m",
-                if o.rotor_bending_stiffness_n_m.is_some() {
-                    "override"
-                } else {
-                    "E_r h_r^3 / 12"
-                },
-            ),
-            (
-                "rotor.face_offset_m",
-                rotor.contact_offset_m,
-                "m",
-                "h_c + h_r/2, layer face below the rotor neutral axis",
-            ),
-            (
-                "rotor.rigid_mass_kg",
-                rotor_rigid_mass_kg,
-                "kg",
-                "(J + J_attached) / r^2 * ring_fraction",
-            ),
-            (
-                "layer.normal_stiffness_n_m3",
-                layer.normal_stiffness_n_m3,
-                "N/m^3",
-                if o.layer_normal_stiffness_n_m3.is_some() {
-                    "override"
-                } else if p.interface_roughness_m > 0.0 {
-                    "1 / (1/k_bulk + sigma*/p0): bulk layer in series with the rough interface"
-                } else {
-                    "E (1-nu)/((1+nu)(1-2nu)) / h_c"
-                },
-            ),
-            (
-                "layer.bulk_normal_stiffness_n_m3",
-                bulk_normal_stiffness,
-                "N/m^3",
-                "k_bulk = E (1-nu)/((1+nu)(1-2nu)) / h_c",
-            ),
-            (
-                "layer.nominal_pressure_pa",
-                nominal_pressure_pa,
-                "Pa",
-                "p0 = preload / (2 pi r s), full contact",
-            ),
-            (
-                "layer.shear_stiffness_n_m3",
-                layer.shear_stiffness_n_m3,
-                "N/m^3",
-                if o.layer_shear_stiffness_n_m3.is_some() {
-                    "override"
-                } else {
-                    "E / (2 (1+nu)) / h_c"
-                },
-            ),
-            (
-                "piezo.capacitance_a_f",
-                piezo.capacitance_f[0][0] / ring_fraction,
-                "F",
-                "clamped, full ring: s integral(Psi^2) / (beta33 h_p)",
-            ),
-            (
-                "piezo.capacitance_b_f",
-                piezo.capacitance_f[1][1] / ring_fraction,
-                "F",
-                "clamped, full ring",
-            ),
-            (
-                "preload.model_force_n",
-                model_preload_n,
-                "N",
-                "preload * ring_fraction",
-            ),
-            (
-                "static.pressure_pa",
-                static_state.pressure_pa,
-                "Pa",
-                "preload / (2 pi r s)",
-            ),
-            (
-                "static.layer_compression_m",
-                static_state.layer_compression_m,
-                "m",
-                "pressure / k_N",
-            ),
-        ];
-        for (name, value, unit, note) in derived {
-            let origin = if note == "override" {
-                Origin::Scenario
-            } else {
-                Origin::Derived
-            };
-            resolved.push(name, value, unit, origin, note);
-        }
-
-        apply_modal_damping(
-            &scenario.damping,
-            n_waves,
-            &mut stator_matrices,
-            &mut rotor_matrices,
-            &mut resolved,
-        );
-
-        apply_imperfection(
-            &scenario.imperfection,
-            n_waves,
-            &mut stator_matrices,
-            &mut piezo,
-            &mut resolved,
         )?;
+        check_layer_compression(&static_state, scenario.preload.force_n, p.layer_height_m)?;
 
-        Ok(Self {
+        let mut model = Self {
             scenario: scenario.clone(),
-            parameters: resolved,
+            parameters: ResolvedParameters::default(),
             geometry,
             stator,
             rotor,
@@ -688,9 +233,33 @@ impl Model {
             piezo,
             rotor_rigid_mass_kg,
             model_preload_n,
-            calibration,
+            calibration: modulus.calibration,
             static_state,
-        })
+        };
+        let derivation = Derivation {
+            motor: p,
+            set,
+            modulus,
+            stator_total_height_m: stack.total_height_m,
+            operating_mode_rad_s,
+            layer: layer_derivation,
+        };
+        model.parameters = parameter_table::resolved_parameters(&model, &derivation);
+        apply_modal_damping(
+            &scenario.damping,
+            n_waves,
+            &mut model.stator_matrices,
+            &mut model.rotor_matrices,
+            &mut model.parameters,
+        );
+        apply_imperfection(
+            &scenario.imperfection,
+            n_waves,
+            &mut model.stator_matrices,
+            &mut model.piezo,
+            &mut model.parameters,
+        )?;
+        Ok(model)
     }
 
     /// Frequency of the free stator's operating mode (short-circuited
@@ -708,6 +277,355 @@ impl Model {
         .expect("operating pair exists");
         (0.5 * (pair[0].0 + pair[1].0)).sqrt() / (2.0 * PI)
     }
+}
+
+/// What the build derived on the way that the model does not keep: its
+/// parameter table reports it.
+struct Derivation {
+    motor: MotorParameters,
+    /// The `[motor]` keys the scenario sets.
+    set: Vec<&'static str>,
+    modulus: StatorModulus,
+    /// `H = h_s + h_p` (m).
+    stator_total_height_m: f64,
+    /// The free stator's operating mode the damping was set at (rad/s).
+    operating_mode_rad_s: f64,
+    layer: LayerDerivation,
+}
+
+/// A `[motor]` value's origin: the scenario's if it sets the key.
+fn origin_of(set: &[&str], name: &str) -> Origin {
+    if set.contains(&name) {
+        Origin::Scenario
+    } else {
+        Origin::Preset
+    }
+}
+
+/// The model strip: `n_waves` of the ring's `ring_waves` wavelengths at the
+/// contact radius.
+fn strip_geometry(m: &ModelSection, p: &MotorParameters) -> Geometry {
+    let ring_waves = m.ring_waves as usize;
+    let n_waves = m.n_waves as usize;
+    let wavelength_m = 2.0 * PI * p.contact_radius_m / ring_waves as f64;
+    Geometry {
+        ring_waves,
+        n_waves,
+        contact_radius_m: p.contact_radius_m,
+        strip_width_m: p.strip_width_m,
+        wavelength_m,
+        model_length_m: n_waves as f64 * wavelength_m,
+        ring_fraction: n_waves as f64 / ring_waves as f64,
+    }
+}
+
+/// The stator's and the rotor's Fourier bases on the strip (the rotor's
+/// harmonics the stator's unless set).
+fn fourier_bases(m: &ModelSection, geometry: &Geometry) -> (FourierBasis, FourierBasis) {
+    let stator = FourierBasis::new(geometry.model_length_m, m.harmonics as usize);
+    let rotor = FourierBasis::new(
+        geometry.model_length_m,
+        m.rotor_harmonics.unwrap_or(m.harmonics) as usize,
+    );
+    (stator, rotor)
+}
+
+/// `integral of z^2 dz` over `[a, b]`.
+fn slab_moment(a: f64, b: f64) -> f64 {
+    (b.powi(3) - a.powi(3)) / 3.0
+}
+
+/// The stator's section: substrate `h_s` over piezo `h_p` of equal
+/// stiffness (seed 2.118), so the neutral axis is at mid-height of `H`.
+struct StatorStack {
+    /// `H = h_s + h_p` (m).
+    total_height_m: f64,
+    /// The surface above the neutral axis, `H / 2` (m).
+    surface_offset_m: f64,
+    mass_per_area_kg_m2: f64,
+    rotary_inertia_kg: f64,
+}
+
+fn stator_stack(p: &MotorParameters, o: &OverridesSection) -> StatorStack {
+    let h_total = p.stator_height_m + p.piezo_height_m;
+    let z_top = 0.5 * h_total;
+    let z_piezo_top = -0.5 * h_total + p.piezo_height_m;
+    StatorStack {
+        total_height_m: h_total,
+        surface_offset_m: z_top,
+        mass_per_area_kg_m2: o.stator_mass_per_area_kg_m2.unwrap_or(
+            p.stator_density_kg_m3 * p.stator_height_m + p.piezo_density_kg_m3 * p.piezo_height_m,
+        ),
+        rotary_inertia_kg: o.stator_rotary_inertia_kg.unwrap_or(
+            p.stator_density_kg_m3 * slab_moment(z_piezo_top, z_top)
+                + p.piezo_density_kg_m3 * slab_moment(-z_top, z_piezo_top),
+        ),
+    }
+}
+
+/// The electrodes' coupling on the stator basis; the piezo layer is the
+/// stack's bottom `h_p`.
+fn piezo_coupling(
+    p: &MotorParameters,
+    stack: &StatorStack,
+    electrode_shape: ElectrodeShape,
+    n_waves: usize,
+    basis: &FourierBasis,
+) -> PiezoCoupling {
+    let piezo_layer = piezo::PiezoLayer {
+        h31_n_c: p.piezo_h31_n_c,
+        beta33_m_f: p.piezo_beta33_m_f,
+        height_m: p.piezo_height_m,
+        mid_plane_m: -0.5 * stack.total_height_m + 0.5 * p.piezo_height_m,
+        strip_width_m: p.strip_width_m,
+    };
+    let profiles = piezo::electrode_profiles(electrode_shape, n_waves, basis);
+    piezo::build_coupling(&piezo_layer, profiles, basis)
+}
+
+/// The stator's Young's modulus and where it comes from.
+struct StatorModulus {
+    youngs_modulus_pa: f64,
+    origin: Origin,
+    /// Set when `[calibration]` chose the modulus.
+    calibration: Option<Calibration>,
+    /// `H^3 / 12`, the section's second moment of area per width (m^3).
+    second_moment_m3: f64,
+}
+
+/// The preset's or scenario's modulus, or under calibration the `E_s` that
+/// puts the free stator's operating mode (electrodes short-circuited, i.e.
+/// with the correction) at the target.
+fn stator_modulus(
+    scenario: &Scenario,
+    p: &MotorParameters,
+    set: &[&str],
+    stack: &StatorStack,
+    piezo: &PiezoCoupling,
+    k_op: f64,
+) -> Result<StatorModulus, ModelError> {
+    let i_section = stack.total_height_m.powi(3) / 12.0;
+    let mut modulus = StatorModulus {
+        youngs_modulus_pa: p.stator_youngs_modulus_pa,
+        origin: origin_of(set, "stator_youngs_modulus_pa"),
+        calibration: None,
+        second_moment_m3: i_section,
+    };
+    let cal = &scenario.calibration;
+    if !cal.enabled {
+        return Ok(modulus);
+    }
+    if let Some(d) = scenario.overrides.stator_bending_stiffness_n_m {
+        return Err(ScenarioError::new(format!(
+            "overrides.stator_bending_stiffness_n_m = {d}: conflicts with calibration.enabled = true \
+             (calibration adjusts the stator bending stiffness); set calibration.enabled = false or remove the override"
+        )));
+    }
+    let omega = 2.0 * PI * cal.stator_frequency_hz;
+    let modal_mass = stack.mass_per_area_kg_m2 + stack.rotary_inertia_kg * k_op * k_op;
+    let needed = (omega * omega * modal_mass - p.stator_foundation_stiffness_n_m3) / k_op.powi(4)
+        - piezo.bending_correction_n_m;
+    if needed <= 0.0 {
+        return Err(ScenarioError::field(
+            "calibration.stator_frequency_hz",
+            cal.stator_frequency_hz,
+            "high enough that the stator needs a positive bending stiffness",
+        ));
+    }
+    let calibrated = needed / i_section;
+    modulus.calibration = Some(Calibration {
+        target_hz: cal.stator_frequency_hz,
+        youngs_modulus_before_pa: modulus.youngs_modulus_pa,
+        youngs_modulus_after_pa: calibrated,
+    });
+    modulus.youngs_modulus_pa = calibrated;
+    modulus.origin = Origin::Calibrated;
+    Ok(modulus)
+}
+
+/// The stator beam, its viscous damping per area giving quality factor Q
+/// at the operating mode; with that mode's angular frequency (rad/s).
+fn stator_section(
+    p: &MotorParameters,
+    o: &OverridesSection,
+    stack: &StatorStack,
+    modulus: &StatorModulus,
+    piezo: &PiezoCoupling,
+    k_op: f64,
+) -> (BeamSection, f64) {
+    let stator_bending_d = o
+        .stator_bending_stiffness_n_m
+        .unwrap_or(modulus.youngs_modulus_pa * modulus.second_moment_m3);
+    let (stator_mass, stator_rotary) = (stack.mass_per_area_kg_m2, stack.rotary_inertia_kg);
+    let omega_op_sq = (stator_bending_d + piezo.bending_correction_n_m) * k_op.powi(4)
+        + p.stator_foundation_stiffness_n_m3;
+    let omega_op = (omega_op_sq / (stator_mass + stator_rotary * k_op * k_op)).sqrt();
+    let stator_damping =
+        omega_op * (stator_mass + stator_rotary * k_op * k_op) / p.stator_quality_factor;
+    let stator = BeamSection {
+        mass_per_area_kg_m2: stator_mass,
+        rotary_inertia_kg: stator_rotary,
+        bending_stiffness_n_m: stator_bending_d,
+        foundation_stiffness_n_m3: p.stator_foundation_stiffness_n_m3,
+        foundation_damping_ns_m3: stator_damping,
+        contact_offset_m: stack.surface_offset_m,
+    };
+    (stator, omega_op)
+}
+
+/// The rotor: substrate `h_r` with the layer below it; neutral axis at the
+/// substrate's mid-plane (`h_c << h_r`, seed 2.126).
+fn rotor_section(p: &MotorParameters, o: &OverridesSection) -> BeamSection {
+    let hr2 = 0.5 * p.rotor_height_m;
+    let rotor_mass = o.rotor_mass_per_area_kg_m2.unwrap_or(
+        p.rotor_density_kg_m3 * p.rotor_height_m + p.layer_density_kg_m3 * p.layer_height_m,
+    );
+    let rotor_rotary = o.rotor_rotary_inertia_kg.unwrap_or(
+        p.rotor_density_kg_m3 * slab_moment(-hr2, hr2)
+            + p.layer_density_kg_m3 * slab_moment(-hr2 - p.layer_height_m, -hr2),
+    );
+    BeamSection {
+        mass_per_area_kg_m2: rotor_mass,
+        rotary_inertia_kg: rotor_rotary,
+        bending_stiffness_n_m: o
+            .rotor_bending_stiffness_n_m
+            .unwrap_or(p.rotor_youngs_modulus_pa * p.rotor_height_m.powi(3) / 12.0),
+        foundation_stiffness_n_m3: p.rotor_foundation_stiffness_n_m3,
+        foundation_damping_ns_m3: p.rotor_foundation_damping_ns_m3,
+        contact_offset_m: hr2 + p.layer_height_m,
+    }
+}
+
+/// The layer's normal stiffness before the interface's and the pressure the
+/// interface's is taken at.
+struct LayerDerivation {
+    bulk_normal_stiffness_n_m3: f64,
+    nominal_pressure_pa: f64,
+}
+
+/// The thin bonded layer, plane strain: constrained modulus in compression,
+/// shear modulus in shear (seed 2.133-2.135 with S11 ~ 0).
+fn contact_layer(
+    p: &MotorParameters,
+    o: &OverridesSection,
+    preload_force_n: f64,
+) -> (LayerProperties, LayerDerivation) {
+    let nu = p.layer_poisson_ratio;
+    let constrained = p.layer_youngs_modulus_pa * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu));
+    let shear = p.layer_youngs_modulus_pa / (2.0 * (1.0 + nu));
+    // A rough interface in series with the bulk layer: an exponential
+    // asperity law's stiffness p / sigma*, taken at the nominal pressure.
+    let bulk_normal_stiffness = constrained / p.layer_height_m;
+    let nominal_pressure_pa = preload_force_n / (2.0 * PI * p.contact_radius_m * p.strip_width_m);
+    let interface_compliance = p.interface_roughness_m / nominal_pressure_pa;
+    let layer = LayerProperties {
+        normal_stiffness_n_m3: o
+            .layer_normal_stiffness_n_m3
+            .unwrap_or(1.0 / (1.0 / bulk_normal_stiffness + interface_compliance)),
+        shear_stiffness_n_m3: o
+            .layer_shear_stiffness_n_m3
+            .unwrap_or(shear / p.layer_height_m),
+        relaxation_time_s: p.layer_relaxation_time_s,
+    };
+    let derivation = LayerDerivation {
+        bulk_normal_stiffness_n_m3: bulk_normal_stiffness,
+        nominal_pressure_pa,
+    };
+    (layer, derivation)
+}
+
+/// Non-uniform electrodes (segmented) make the stiffness correction
+/// non-uniform: under calibration, `E_s` is refined by Newton steps on the
+/// operating pair's mean omega^2, which is linear in the bending stiffness.
+fn refine_for_electrodes(
+    basis: &FourierBasis,
+    n_waves: usize,
+    width_m: f64,
+    stator: &mut BeamSection,
+    stator_matrices: &mut StructuralMatrices,
+    modulus: &mut StatorModulus,
+) -> Result<(), ModelError> {
+    let Some(cal) = modulus.calibration.as_mut() else {
+        return Ok(());
+    };
+    let unit = matrices::bending_unit(basis, width_m);
+    let target = (2.0 * PI * cal.target_hz).powi(2);
+    for _ in 0..8 {
+        let pair = modes::harmonic_pair(
+            &stator_matrices.stiffness,
+            &stator_matrices.mass,
+            basis,
+            n_waves,
+            &unit,
+        )
+        .map_err(ScenarioError::new)?;
+        let mean = 0.5 * (pair[0].0 + pair[1].0);
+        let slope = 0.5 * (pair[0].1 + pair[1].1);
+        let delta_d = (target - mean) / slope;
+        stator.bending_stiffness_n_m += delta_d;
+        stator_matrices.stiffness += &unit * delta_d;
+        if delta_d.abs() < 1e-15 * stator.bending_stiffness_n_m {
+            break;
+        }
+    }
+    modulus.youngs_modulus_pa = stator.bending_stiffness_n_m / modulus.second_moment_m3;
+    cal.youngs_modulus_after_pa = modulus.youngs_modulus_pa;
+    Ok(())
+}
+
+/// Equivalent mass of the rotor's rigid tangential motion for the model
+/// strip, `(J_rotor + J_attached) / r^2 * ring_fraction` (kg).
+fn rotor_rigid_mass_kg(p: &MotorParameters, ring_fraction: f64) -> f64 {
+    (p.rotor_moment_of_inertia_kg_m2 + p.attached_inertia_kg_m2)
+        / (p.contact_radius_m * p.contact_radius_m)
+        * ring_fraction
+}
+
+/// The static equilibrium under the strip's preload.
+fn preloaded_equilibrium(
+    stator_basis: &FourierBasis,
+    rotor_basis: &FourierBasis,
+    stator_matrices: &StructuralMatrices,
+    rotor_matrices: &StructuralMatrices,
+    layer: &LayerProperties,
+    width_m: f64,
+    model_preload_n: f64,
+) -> Result<StaticEquilibrium, ModelError> {
+    matrices::static_equilibrium(
+        stator_basis,
+        rotor_basis,
+        stator_matrices,
+        rotor_matrices,
+        layer,
+        width_m,
+        model_preload_n,
+    )
+    .ok_or_else(|| {
+        ScenarioError::new(
+            "the static equilibrium under the preload has no finite solution: the stiffnesses (stator foundation, contact layer, rotor and its disc spring) are singular or overflow together; check the [motor] and [overrides] values",
+        )
+    })
+}
+
+/// The Kelvin-Voigt layer is linear only for compressions well below its
+/// height; one beyond it is outside the model.
+fn check_layer_compression(
+    static_state: &StaticEquilibrium,
+    preload_force_n: f64,
+    layer_height_m: f64,
+) -> Result<(), ModelError> {
+    if static_state.layer_compression_m >= layer_height_m {
+        let limit = preload_force_n * layer_height_m / static_state.layer_compression_m;
+        return Err(ScenarioError::field(
+            "preload.force_n",
+            preload_force_n,
+            &format!(
+                "below {limit:.4e} N: this preload compresses the {:e} m contact layer by {:.3e} m, beyond its height",
+                layer_height_m, static_state.layer_compression_m
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Applies `[damping]`: adds `m_j omega_j / Q_j` to the damping of harmonic

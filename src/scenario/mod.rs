@@ -661,359 +661,429 @@ impl Scenario {
         Ok(())
     }
 
-    /// Checks every value against its rule; the first violation is returned.
+    /// Checks every value against its rule, section by section in this
+    /// order; the first violation is returned.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let (_, _) = self.motor_parameters()?;
-        for (name, value) in self.motor.set_values() {
-            let spec = MOTOR_PARAMETERS
-                .iter()
-                .find(|s| s.name == name)
-                .expect("declared");
-            if let Some(allowed) = spec.rule.check(value) {
-                return Err(ScenarioError::field(
-                    &format!("motor.{name}"),
-                    value,
-                    allowed,
-                ));
-            }
-        }
-        for (name, value) in self.overrides.set_values() {
-            let spec = OVERRIDE_PARAMETERS
-                .iter()
-                .find(|s| s.name == name)
-                .expect("declared");
-            if let Some(allowed) = spec.rule.check(value) {
-                return Err(ScenarioError::field(
-                    &format!("overrides.{name}"),
-                    value,
-                    allowed,
-                ));
-            }
-        }
-        let c = &self.calibration;
+        validate_parameter_values("motor", &self.motor.set_values(), MOTOR_PARAMETERS)?;
+        validate_parameter_values(
+            "overrides",
+            &self.overrides.set_values(),
+            OVERRIDE_PARAMETERS,
+        )?;
         check(
             "calibration.stator_frequency_hz",
-            c.stator_frequency_hz,
+            self.calibration.stator_frequency_hz,
             Rule::Positive,
         )?;
-        let m = &self.model;
-        if m.ring_waves < 1 {
-            return Err(ScenarioError::field(
-                "model.ring_waves",
-                m.ring_waves,
-                "an integer >= 1",
-            ));
-        }
-        if m.n_waves < 1 || m.n_waves > m.ring_waves || m.ring_waves % m.n_waves != 0 {
-            return Err(ScenarioError::field(
-                "model.n_waves",
-                m.n_waves,
-                &format!(
-                    "an integer >= 1 that divides model.ring_waves = {} (the model must be a periodic sector of the ring)",
-                    m.ring_waves
-                ),
-            ));
-        }
-        if m.harmonics < m.n_waves {
-            return Err(ScenarioError::field(
-                "model.harmonics",
-                m.harmonics,
-                &format!(
-                    "an integer >= model.n_waves = {} (the basis must contain the operating mode)",
-                    m.n_waves
-                ),
-            ));
-        }
-        if m.harmonics > 200 {
-            return Err(ScenarioError::field(
-                "model.harmonics",
-                m.harmonics,
-                "<= 200",
-            ));
-        }
-        if let Some(nr) = m.rotor_harmonics {
-            if nr < m.n_waves || nr > 200 {
-                return Err(ScenarioError::field(
-                    "model.rotor_harmonics",
-                    nr,
-                    &format!(
-                        "an integer with model.n_waves = {} <= value <= 200",
-                        m.n_waves
-                    ),
-                ));
-            }
-        }
-        if m.electrode_shape == ElectrodeShape::Segmented && m.n_waves != m.ring_waves {
-            return Err(ScenarioError::field(
-                "model.electrode_shape",
-                "\"segmented\"",
-                &format!(
-                    "\"sinusoidal\" unless the model is the full ring (model.n_waves = model.ring_waves = {})",
-                    m.ring_waves
-                ),
-            ));
-        }
-        let e = &self.excitation;
-        check("excitation.frequency_hz", e.frequency_hz, Rule::Positive)?;
-        check("excitation.voltage_a_v", e.voltage_a_v, Rule::NonNegative)?;
-        check("excitation.voltage_b_v", e.voltage_b_v, Rule::NonNegative)?;
-        check_finite("excitation.phase_deg", e.phase_deg)?;
-        check_finite("excitation.start_phase_deg", e.start_phase_deg)?;
-        if e.square_harmonics % 2 == 0 {
-            return Err(ScenarioError::field(
-                "excitation.square_harmonics",
-                e.square_harmonics,
-                "an odd integer >= 1 (the highest odd harmonic of the square wave)",
-            ));
-        }
+        validate_model(&self.model)?;
+        validate_excitation(&self.excitation)?;
         check("preload.force_n", self.preload.force_n, Rule::Positive)?;
         check_finite("load.torque_nm", self.load.torque_nm)?;
         check_finite("load.speed_rpm", self.load.speed_rpm)?;
-        let f = &self.friction;
-        check("friction.mu_static", f.mu_static, Rule::NonNegative)?;
-        check("friction.mu_kinetic", f.mu_kinetic, Rule::NonNegative)?;
-        if f.mu_kinetic > f.mu_static {
-            return Err(ScenarioError::field(
-                "friction.mu_kinetic",
-                f.mu_kinetic,
-                &format!("<= friction.mu_static = {}", f.mu_static),
-            ));
-        }
-        check("friction.mu0", f.mu0, Rule::NonNegative)?;
-        check("friction.a_s2_m2", f.a_s2_m2, Rule::NonNegative)?;
-        check("friction.alpha_s_m", f.alpha_s_m, Rule::Positive)?;
-        let s = &self.simulation;
-        check("simulation.duration_s", s.duration_s, Rule::Positive)?;
-        check(
-            "simulation.balance_tolerance",
-            s.balance_tolerance,
-            Rule::Positive,
-        )?;
-        if let Some(w) = s.max_wall_s {
-            check("simulation.max_wall_s", w, Rule::Positive)?;
-        }
-        if let Some(p) = s.layer_points_per_wave {
-            if p < 8 {
-                return Err(ScenarioError::field(
-                    "simulation.layer_points_per_wave",
-                    p,
-                    "an integer >= 8",
-                ));
-            }
-        }
-        if s.max_steps == Some(0) {
-            return Err(ScenarioError::field(
-                "simulation.max_steps",
-                0,
-                "an integer >= 1",
-            ));
-        }
-        check(
-            "simulation.relative_tolerance",
-            s.relative_tolerance,
-            Rule::Positive,
-        )?;
-        check(
-            "simulation.absolute_tolerance",
-            s.absolute_tolerance,
-            Rule::Positive,
-        )?;
-        if s.relative_tolerance >= 1e-2 {
-            return Err(ScenarioError::field(
-                "simulation.relative_tolerance",
-                s.relative_tolerance,
-                "< 1e-2",
-            ));
-        }
-        if self.output.samples_per_period < 2 {
-            return Err(ScenarioError::field(
-                "output.samples_per_period",
-                self.output.samples_per_period,
-                "an integer >= 2",
-            ));
-        }
-        for (i, e) in self.schedule.iter().enumerate() {
-            check(
-                &format!("schedule[{i}].time_s"),
-                e.time_s,
-                Rule::NonNegative,
-            )?;
-            check(
-                &format!("schedule[{i}].ramp_s"),
-                e.ramp_s,
-                Rule::NonNegative,
-            )?;
-            check_finite(&format!("schedule[{i}].value"), e.value)?;
-            let positive = match e.quantity {
-                Quantity::FrequencyHz => Some("frequency_hz"),
-                Quantity::PreloadN => Some("preload_n"),
-                _ => None,
-            };
-            if let Some(name) = positive.filter(|_| e.value <= 0.0) {
-                return Err(ScenarioError::field(
-                    &format!("schedule[{i}].value"),
-                    e.value,
-                    &format!("> 0 for {name}"),
-                ));
-            }
-            let wrong_mode = match e.quantity {
-                Quantity::LoadTorqueNm => self.load.mode != LoadMode::Torque,
-                Quantity::SpeedRpm => self.load.mode != LoadMode::Speed,
-                _ => false,
-            };
-            if wrong_mode {
-                return Err(ScenarioError::field(
-                    &format!("schedule[{i}].quantity"),
-                    format!("{:?}", e.quantity),
-                    "a quantity of the load mode in [load] (load_torque_nm in torque mode, speed_rpm in speed mode)",
-                ));
-            }
-        }
+        validate_friction(&self.friction)?;
+        validate_simulation(&self.simulation)?;
+        validate_samples_per_period(&self.output)?;
+        validate_schedule(&self.schedule, self.load.mode)?;
         self.check_drive_limits()?;
         self.check_period_bound("simulation.duration_s", self.simulation.duration_s)?;
-        let init = &self.initial;
-        if !init.rotor_speed_rpm.is_finite() {
-            return Err(ScenarioError::field(
-                "initial.rotor_speed_rpm",
-                init.rotor_speed_rpm,
-                "a finite speed (rpm)",
-            ));
-        }
-        if !(init.perturbation_m.is_finite() && init.perturbation_m >= 0.0) {
-            return Err(ScenarioError::field(
-                "initial.perturbation_m",
-                init.perturbation_m,
-                "a finite amplitude >= 0 (m)",
-            ));
-        }
-        if init.perturbation_m > 0.0 && init.seed.is_none() {
-            return Err(ScenarioError::new(
-                "initial.perturbation_m needs initial.seed (an integer >= 0) for its random phases",
-            ));
-        }
+        validate_initial_state(&self.initial)?;
         let n = self.model.harmonics;
         let nr = self.model.rotor_harmonics.unwrap_or(n);
-        let d = &self.damping;
-        for (k, q) in [
-            ("damping.stator_quality_factor", d.stator_quality_factor),
-            ("damping.rotor_quality_factor", d.rotor_quality_factor),
-        ] {
-            if let Some(q) = q {
-                if !(q.is_finite() && q > 0.0) {
-                    return Err(ScenarioError::field(k, q, "a finite quality factor > 0"));
-                }
-            }
-        }
-        for (body, list, max) in [("stator", &d.stator, n), ("rotor", &d.rotor, nr)] {
-            for (i, h) in list.iter().enumerate() {
-                let f = |k: &str| format!("damping.{body}[{i}].{k}");
-                if h.harmonic < 1 || h.harmonic > max {
-                    return Err(ScenarioError::field(
-                        &f("harmonic"),
-                        h.harmonic,
-                        &format!("an integer in 1..={max} (the {body}'s harmonics)"),
-                    ));
-                }
-                if list[..i].iter().any(|o| o.harmonic == h.harmonic) {
-                    return Err(ScenarioError::field(
-                        &f("harmonic"),
-                        h.harmonic,
-                        "a harmonic not listed before",
-                    ));
-                }
-                if !(h.quality_factor.is_finite() && h.quality_factor > 0.0) {
-                    return Err(ScenarioError::field(
-                        &f("quality_factor"),
-                        h.quality_factor,
-                        "a finite quality factor > 0",
-                    ));
-                }
-            }
-        }
-        for (body, modes, max) in [("stator", &init.stator, n), ("rotor", &init.rotor, nr)] {
-            for (i, m) in modes.iter().enumerate() {
-                let f = |k: &str| format!("initial.{body}[{i}].{k}");
-                if m.harmonic > max {
-                    return Err(ScenarioError::field(
-                        &f("harmonic"),
-                        m.harmonic,
-                        &format!(
-                            "an integer in 0..={max} (the {body}'s harmonics, 0 the constant mode)"
-                        ),
-                    ));
-                }
-                if m.harmonic == 0 {
-                    for (k, v) in [("sin_m", m.sin_m), ("sin_velocity_m_s", m.sin_velocity_m_s)] {
-                        if v != 0.0 {
-                            return Err(ScenarioError::field(
-                                &f(k),
-                                v,
-                                "0 for harmonic 0 (the constant mode has no sin part)",
-                            ));
-                        }
-                    }
-                }
-                for (k, v) in [
-                    ("cos_m", m.cos_m),
-                    ("sin_m", m.sin_m),
-                    ("cos_velocity_m_s", m.cos_velocity_m_s),
-                    ("sin_velocity_m_s", m.sin_velocity_m_s),
-                ] {
-                    if !v.is_finite() {
-                        return Err(ScenarioError::field(&f(k), v, "a finite number"));
-                    }
-                }
-            }
-        }
-        for (k, v) in [
-            (
-                "imperfection.frequency_split_hz",
-                self.imperfection.frequency_split_hz,
-            ),
-            (
-                "imperfection.electrode_phase_error_deg",
-                self.imperfection.electrode_phase_error_deg,
-            ),
-        ] {
-            if !v.is_finite() {
-                return Err(ScenarioError::field(k, v, "a finite number"));
-            }
-        }
-        if self.output.scene_every_samples == Some(0) {
-            return Err(ScenarioError::field(
-                "output.scene_every_samples",
-                0,
-                "an integer >= 1 (samples between /scene messages)",
-            ));
-        }
-        if let Some(m) = self.output.scene_magnification {
-            if !(m.is_finite() && m > 0.0) {
-                return Err(ScenarioError::field(
-                    "output.scene_magnification",
-                    m,
-                    "a finite factor > 0",
-                ));
-            }
-        }
-        if let Some(c) = self.output.checkpoint_every_s {
-            if !(c.is_finite() && c > 0.0) {
-                return Err(ScenarioError::field(
-                    "output.checkpoint_every_s",
-                    c,
-                    "a finite time > 0 (s)",
-                ));
-            }
-        }
-        if self.output.path.trim().is_empty() {
-            return Err(ScenarioError::field("output.path", "\"\"", "a file path"));
-        }
-        Ok(())
+        validate_damping(&self.damping, n, nr)?;
+        validate_initial_modes(&self.initial, n, nr)?;
+        validate_imperfection(&self.imperfection)?;
+        validate_scene_and_path(&self.output)
     }
 
     /// The scenario as TOML text (for MCAP attachments and `replay`).
     pub fn to_toml_string(&self) -> String {
         toml::to_string_pretty(self).expect("scenario serialises")
     }
+}
+
+/// `[motor]` or `[overrides]` (`section`): each value set against its spec's rule.
+fn validate_parameter_values(
+    section: &str,
+    values: &[(&'static str, f64)],
+    specs: &[ParamSpec],
+) -> Result<(), ScenarioError> {
+    for &(name, value) in values {
+        let spec = specs.iter().find(|s| s.name == name).expect("declared");
+        if let Some(allowed) = spec.rule.check(value) {
+            return Err(ScenarioError::field(
+                &format!("{section}.{name}"),
+                value,
+                allowed,
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[model]`: a periodic sector of the ring whose basis holds the operating mode.
+fn validate_model(m: &ModelSection) -> Result<(), ScenarioError> {
+    if m.ring_waves < 1 {
+        return Err(ScenarioError::field(
+            "model.ring_waves",
+            m.ring_waves,
+            "an integer >= 1",
+        ));
+    }
+    if m.n_waves < 1 || m.n_waves > m.ring_waves || m.ring_waves % m.n_waves != 0 {
+        return Err(ScenarioError::field(
+            "model.n_waves",
+            m.n_waves,
+            &format!(
+                "an integer >= 1 that divides model.ring_waves = {} (the model must be a periodic sector of the ring)",
+                m.ring_waves
+            ),
+        ));
+    }
+    if m.harmonics < m.n_waves {
+        return Err(ScenarioError::field(
+            "model.harmonics",
+            m.harmonics,
+            &format!(
+                "an integer >= model.n_waves = {} (the basis must contain the operating mode)",
+                m.n_waves
+            ),
+        ));
+    }
+    if m.harmonics > 200 {
+        return Err(ScenarioError::field(
+            "model.harmonics",
+            m.harmonics,
+            "<= 200",
+        ));
+    }
+    if let Some(nr) = m.rotor_harmonics {
+        if nr < m.n_waves || nr > 200 {
+            return Err(ScenarioError::field(
+                "model.rotor_harmonics",
+                nr,
+                &format!(
+                    "an integer with model.n_waves = {} <= value <= 200",
+                    m.n_waves
+                ),
+            ));
+        }
+    }
+    if m.electrode_shape == ElectrodeShape::Segmented && m.n_waves != m.ring_waves {
+        return Err(ScenarioError::field(
+            "model.electrode_shape",
+            "\"segmented\"",
+            &format!(
+                "\"sinusoidal\" unless the model is the full ring (model.n_waves = model.ring_waves = {})",
+                m.ring_waves
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `[excitation]` on its own (the drive's voltage limit is checked with the
+/// schedule, later).
+fn validate_excitation(e: &ExcitationSection) -> Result<(), ScenarioError> {
+    check("excitation.frequency_hz", e.frequency_hz, Rule::Positive)?;
+    check("excitation.voltage_a_v", e.voltage_a_v, Rule::NonNegative)?;
+    check("excitation.voltage_b_v", e.voltage_b_v, Rule::NonNegative)?;
+    check_finite("excitation.phase_deg", e.phase_deg)?;
+    check_finite("excitation.start_phase_deg", e.start_phase_deg)?;
+    if e.square_harmonics % 2 == 0 {
+        return Err(ScenarioError::field(
+            "excitation.square_harmonics",
+            e.square_harmonics,
+            "an odd integer >= 1 (the highest odd harmonic of the square wave)",
+        ));
+    }
+    Ok(())
+}
+
+fn validate_friction(f: &FrictionSection) -> Result<(), ScenarioError> {
+    check("friction.mu_static", f.mu_static, Rule::NonNegative)?;
+    check("friction.mu_kinetic", f.mu_kinetic, Rule::NonNegative)?;
+    if f.mu_kinetic > f.mu_static {
+        return Err(ScenarioError::field(
+            "friction.mu_kinetic",
+            f.mu_kinetic,
+            &format!("<= friction.mu_static = {}", f.mu_static),
+        ));
+    }
+    check("friction.mu0", f.mu0, Rule::NonNegative)?;
+    check("friction.a_s2_m2", f.a_s2_m2, Rule::NonNegative)?;
+    check("friction.alpha_s_m", f.alpha_s_m, Rule::Positive)
+}
+
+fn validate_simulation(s: &SimulationSection) -> Result<(), ScenarioError> {
+    check("simulation.duration_s", s.duration_s, Rule::Positive)?;
+    check(
+        "simulation.balance_tolerance",
+        s.balance_tolerance,
+        Rule::Positive,
+    )?;
+    if let Some(w) = s.max_wall_s {
+        check("simulation.max_wall_s", w, Rule::Positive)?;
+    }
+    if let Some(p) = s.layer_points_per_wave {
+        if p < 8 {
+            return Err(ScenarioError::field(
+                "simulation.layer_points_per_wave",
+                p,
+                "an integer >= 8",
+            ));
+        }
+    }
+    if s.max_steps == Some(0) {
+        return Err(ScenarioError::field(
+            "simulation.max_steps",
+            0,
+            "an integer >= 1",
+        ));
+    }
+    check(
+        "simulation.relative_tolerance",
+        s.relative_tolerance,
+        Rule::Positive,
+    )?;
+    check(
+        "simulation.absolute_tolerance",
+        s.absolute_tolerance,
+        Rule::Positive,
+    )?;
+    if s.relative_tolerance >= 1e-2 {
+        return Err(ScenarioError::field(
+            "simulation.relative_tolerance",
+            s.relative_tolerance,
+            "< 1e-2",
+        ));
+    }
+    Ok(())
+}
+
+/// `output.samples_per_period`, checked before the schedule (the rest of
+/// `[output]` comes last).
+fn validate_samples_per_period(o: &OutputSection) -> Result<(), ScenarioError> {
+    if o.samples_per_period < 2 {
+        return Err(ScenarioError::field(
+            "output.samples_per_period",
+            o.samples_per_period,
+            "an integer >= 2",
+        ));
+    }
+    Ok(())
+}
+
+/// `[[schedule]]`: times, values, and quantities the load mode can change.
+fn validate_schedule(schedule: &[ScheduleEntry], load_mode: LoadMode) -> Result<(), ScenarioError> {
+    for (i, e) in schedule.iter().enumerate() {
+        check(
+            &format!("schedule[{i}].time_s"),
+            e.time_s,
+            Rule::NonNegative,
+        )?;
+        check(
+            &format!("schedule[{i}].ramp_s"),
+            e.ramp_s,
+            Rule::NonNegative,
+        )?;
+        check_finite(&format!("schedule[{i}].value"), e.value)?;
+        let positive = match e.quantity {
+            Quantity::FrequencyHz => Some("frequency_hz"),
+            Quantity::PreloadN => Some("preload_n"),
+            _ => None,
+        };
+        if let Some(name) = positive.filter(|_| e.value <= 0.0) {
+            return Err(ScenarioError::field(
+                &format!("schedule[{i}].value"),
+                e.value,
+                &format!("> 0 for {name}"),
+            ));
+        }
+        let wrong_mode = match e.quantity {
+            Quantity::LoadTorqueNm => load_mode != LoadMode::Torque,
+            Quantity::SpeedRpm => load_mode != LoadMode::Speed,
+            _ => false,
+        };
+        if wrong_mode {
+            return Err(ScenarioError::field(
+                &format!("schedule[{i}].quantity"),
+                format!("{:?}", e.quantity),
+                "a quantity of the load mode in [load] (load_torque_nm in torque mode, speed_rpm in speed mode)",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[initial]`'s speed and random perturbation (its modes come after `[damping]`).
+fn validate_initial_state(init: &InitialSection) -> Result<(), ScenarioError> {
+    if !init.rotor_speed_rpm.is_finite() {
+        return Err(ScenarioError::field(
+            "initial.rotor_speed_rpm",
+            init.rotor_speed_rpm,
+            "a finite speed (rpm)",
+        ));
+    }
+    if !(init.perturbation_m.is_finite() && init.perturbation_m >= 0.0) {
+        return Err(ScenarioError::field(
+            "initial.perturbation_m",
+            init.perturbation_m,
+            "a finite amplitude >= 0 (m)",
+        ));
+    }
+    if init.perturbation_m > 0.0 && init.seed.is_none() {
+        return Err(ScenarioError::new(
+            "initial.perturbation_m needs initial.seed (an integer >= 0) for its random phases",
+        ));
+    }
+    Ok(())
+}
+
+/// `[damping]`: the uniform quality factors, then each body's list against
+/// its `stator_harmonics` / `rotor_harmonics`.
+fn validate_damping(
+    d: &DampingSection,
+    stator_harmonics: u32,
+    rotor_harmonics: u32,
+) -> Result<(), ScenarioError> {
+    for (k, q) in [
+        ("damping.stator_quality_factor", d.stator_quality_factor),
+        ("damping.rotor_quality_factor", d.rotor_quality_factor),
+    ] {
+        if let Some(q) = q {
+            if !(q.is_finite() && q > 0.0) {
+                return Err(ScenarioError::field(k, q, "a finite quality factor > 0"));
+            }
+        }
+    }
+    for (body, list, max) in [
+        ("stator", &d.stator, stator_harmonics),
+        ("rotor", &d.rotor, rotor_harmonics),
+    ] {
+        for (i, h) in list.iter().enumerate() {
+            let f = |k: &str| format!("damping.{body}[{i}].{k}");
+            if h.harmonic < 1 || h.harmonic > max {
+                return Err(ScenarioError::field(
+                    &f("harmonic"),
+                    h.harmonic,
+                    &format!("an integer in 1..={max} (the {body}'s harmonics)"),
+                ));
+            }
+            if list[..i].iter().any(|o| o.harmonic == h.harmonic) {
+                return Err(ScenarioError::field(
+                    &f("harmonic"),
+                    h.harmonic,
+                    "a harmonic not listed before",
+                ));
+            }
+            if !(h.quality_factor.is_finite() && h.quality_factor > 0.0) {
+                return Err(ScenarioError::field(
+                    &f("quality_factor"),
+                    h.quality_factor,
+                    "a finite quality factor > 0",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `[[initial.stator]]`, `[[initial.rotor]]`: harmonics within each body's
+/// basis, finite amplitudes, no sin part for the constant mode.
+fn validate_initial_modes(
+    init: &InitialSection,
+    stator_harmonics: u32,
+    rotor_harmonics: u32,
+) -> Result<(), ScenarioError> {
+    for (body, modes, max) in [
+        ("stator", &init.stator, stator_harmonics),
+        ("rotor", &init.rotor, rotor_harmonics),
+    ] {
+        for (i, m) in modes.iter().enumerate() {
+            let f = |k: &str| format!("initial.{body}[{i}].{k}");
+            if m.harmonic > max {
+                return Err(ScenarioError::field(
+                    &f("harmonic"),
+                    m.harmonic,
+                    &format!(
+                        "an integer in 0..={max} (the {body}'s harmonics, 0 the constant mode)"
+                    ),
+                ));
+            }
+            if m.harmonic == 0 {
+                for (k, v) in [("sin_m", m.sin_m), ("sin_velocity_m_s", m.sin_velocity_m_s)] {
+                    if v != 0.0 {
+                        return Err(ScenarioError::field(
+                            &f(k),
+                            v,
+                            "0 for harmonic 0 (the constant mode has no sin part)",
+                        ));
+                    }
+                }
+            }
+            for (k, v) in [
+                ("cos_m", m.cos_m),
+                ("sin_m", m.sin_m),
+                ("cos_velocity_m_s", m.cos_velocity_m_s),
+                ("sin_velocity_m_s", m.sin_velocity_m_s),
+            ] {
+                if !v.is_finite() {
+                    return Err(ScenarioError::field(&f(k), v, "a finite number"));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn validate_imperfection(imp: &ImperfectionSection) -> Result<(), ScenarioError> {
+    for (k, v) in [
+        ("imperfection.frequency_split_hz", imp.frequency_split_hz),
+        (
+            "imperfection.electrode_phase_error_deg",
+            imp.electrode_phase_error_deg,
+        ),
+    ] {
+        if !v.is_finite() {
+            return Err(ScenarioError::field(k, v, "a finite number"));
+        }
+    }
+    Ok(())
+}
+
+/// The rest of `[output]`: the scene's sampling and scale, the checkpoints,
+/// the path.
+fn validate_scene_and_path(o: &OutputSection) -> Result<(), ScenarioError> {
+    if o.scene_every_samples == Some(0) {
+        return Err(ScenarioError::field(
+            "output.scene_every_samples",
+            0,
+            "an integer >= 1 (samples between /scene messages)",
+        ));
+    }
+    if let Some(m) = o.scene_magnification {
+        if !(m.is_finite() && m > 0.0) {
+            return Err(ScenarioError::field(
+                "output.scene_magnification",
+                m,
+                "a finite factor > 0",
+            ));
+        }
+    }
+    if let Some(c) = o.checkpoint_every_s {
+        if !(c.is_finite() && c > 0.0) {
+            return Err(ScenarioError::field(
+                "output.checkpoint_every_s",
+                c,
+                "a finite time > 0 (s)",
+            ));
+        }
+    }
+    if o.path.trim().is_empty() {
+        return Err(ScenarioError::field("output.path", "\"\"", "a file path"));
+    }
+    Ok(())
 }
 
 fn check(field: &str, value: f64, rule: Rule) -> Result<(), ScenarioError> {

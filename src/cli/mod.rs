@@ -146,6 +146,12 @@ struct BenchArgs {
     /// of the default 10 ms run (`usm run`). About a minute.
     #[arg(long)]
     targets: bool,
+    /// Measure the layer's convergence in the point spacing: the 1 ms
+    /// benchmark with the law at 32, 64 and 128 layer points per wavelength
+    /// against 1,024, the error of the window-mean torque and its ratio per
+    /// doubling (second order gives 4; the target is 3.5). About 5 minutes.
+    #[arg(long)]
+    convergence: bool,
 }
 
 #[derive(Args, Debug)]
@@ -320,7 +326,7 @@ fn bench_targets(
     });
     lines.push(bench::TargetLine {
         name: "second order in the point spacing".to_string(),
-        measured: "not measured here (32, 64, 128 points per wavelength against 1,024)".to_string(),
+        measured: "not measured here: usm bench --convergence (32, 64, 128 points per wavelength against 1,024; about 5 minutes)".to_string(),
         target: ">= 3.5x per doubling".to_string(),
         met: None,
     });
@@ -648,6 +654,9 @@ fn bench_command(args: BenchArgs) -> Result<(), CliError> {
     }
     let (law, duration_s) = (&args.law, args.duration_s);
     let law_name = bench::parse_law(law).map_err(CliError::Input)?;
+    if args.convergence {
+        return bench_convergence(law_name, law, scheme_or_default);
+    }
     let scheme = scheme_or_default;
     let reference = args
         .compare
@@ -683,6 +692,27 @@ fn bench_command(args: BenchArgs) -> Result<(), CliError> {
         peak,
         bench::TARGET_PEAK_MB
     );
+    Ok(())
+}
+
+/// `usm bench --convergence`: the study's table and its target line.
+fn bench_convergence(
+    law: crate::scenario::FrictionLawName,
+    law_label: &str,
+    scheme: crate::scenario::IntegrationMethod,
+) -> Result<(), CliError> {
+    let duration_s = bench::TARGETS_DURATION_S;
+    println!(
+        "usm bench --convergence: usr60-dragging over {:.1} ms, law {law_label}, {}",
+        duration_s * 1e3,
+        bench::scheme_name(scheme)
+    );
+    let study = bench::convergence(law, scheme, duration_s, &mut |per_wave| {
+        eprintln!("running {per_wave} layer points per wavelength");
+    })
+    .map_err(CliError::Runtime)?;
+    print!("{}", study.to_text());
+    print!("{}", bench::targets_table(&[study.target_line()]));
     Ok(())
 }
 

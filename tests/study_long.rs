@@ -222,23 +222,50 @@ const CYCLE_TIMES: &str = "start_s = 5e-3\nsettle_s = 3e-3\naverage_s = 5e-4\n";
 #[ignore]
 fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
     let dir = tmp("cycle");
-    let n0 = steady_speed_rpm(0.0);
-    eprintln!("steady no-load speed at {FREQUENCY_HZ} Hz: {n0:.4} rpm");
-    let nt = transient_no_load_speed_rpm(&dir);
-    eprintln!(
-        "transient no-load speed (64 layer points): {nt:.4} rpm ({:+.3} % from the steady one)",
-        100.0 * (nt - n0) / n0
-    );
-    assert!(nt < n0 && nt > n0 - 30.0, "{nt} against {n0}");
+    let (n0, nt) = no_load_speeds_rpm(&dir);
     // Dragging (30 rpm above the no-load speed), the steady engine's
     // no-load speed, the transient's own (the same discrete motor run
     // under zero load torque), then down through the operation quadrant to
     // 100 rpm (0.53 N m; settled at 50 rpm the wave collapses onto the
     // rig-driven low-amplitude branch, 0.57 um and -0.58 N m).
     let speeds = [n0 + 30.0, n0, nt, n0 - 30.0, 200.0, 100.0];
+    let cycle = run_cycle(&dir, &speeds);
+    let down = &cycle.points[..speeds.len()];
+    let settled_nm = settled_remainder_nm(&cycle.summary, down);
+    assert_torque_rises_as_speed_falls(down, settled_nm);
+    assert_zero_torque_at_the_transient_no_load_speed(&cycle.points, down, nt);
+    assert_no_load_torque_converges_with_spacing(&dir, &cycle, down, n0, settled_nm);
+    assert_mirror_image(&dir, &cycle.out, down);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The steady engine's no-load speed and the transient's (64 layer
+/// points), which lies less than 30 rpm below it.
+fn no_load_speeds_rpm(dir: &Path) -> (f64, f64) {
+    let n0 = steady_speed_rpm(0.0);
+    eprintln!("steady no-load speed at {FREQUENCY_HZ} Hz: {n0:.4} rpm");
+    let nt = transient_no_load_speed_rpm(dir);
+    eprintln!(
+        "transient no-load speed (64 layer points): {nt:.4} rpm ({:+.3} % from the steady one)",
+        100.0 * (nt - n0) / n0
+    );
+    assert!(nt < n0 && nt > n0 - 30.0, "{nt} against {n0}");
+    (n0, nt)
+}
+
+/// A study's output directory, its summary and its points.
+struct CycleRun {
+    out: PathBuf,
+    summary: Value,
+    points: Vec<Value>,
+}
+
+/// The speed cycle through `speeds` (down, then back up), every point
+/// required to succeed and printed.
+fn run_cycle(dir: &Path, speeds: &[f64]) -> CycleRun {
     let list: Vec<String> = speeds.iter().map(|v| format!("{v:?}")).collect();
     let file = study(
-        &dir,
+        dir,
         "cycle.toml",
         &format!(
             "engine = \"transient\"\nprotocol = \"speed_cycle\"\n{CYCLE_TIMES}[set]\nfrequency_hz = {FREQUENCY_HZ:?}\n[[sweep]]\nparameter = \"speed_rpm\"\nvalues = [{}]\n",
@@ -267,9 +294,21 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
             p["growing_harmonics"]
         );
     }
-    let down = &points[..speeds.len()];
-    let torque = |p: &Value| num(p, "torque_nm");
+    CycleRun {
+        out,
+        summary: s,
+        points,
+    }
+}
 
+fn torque(p: &Value) -> f64 {
+    num(p, "torque_nm")
+}
+
+/// The largest torque difference between the paths at a speed visited on
+/// both (the unsettled remainder), with the down path on the operating
+/// branch.
+fn settled_remainder_nm(s: &Value, down: &[Value]) -> f64 {
     // Settled: at each speed visited on both paths the torques differ by
     // the unsettled remainder only (no coexisting branch on this cycle).
     let h = &s["hysteresis"];
@@ -284,9 +323,12 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
         assert_eq!(p["beating_verdict"], "none", "{p}");
         assert_eq!(p["growing_harmonics"].as_u64(), Some(0), "{p}");
     }
+    settled_nm
+}
 
-    // (b) Through the operation quadrant the torque rises strictly as the
-    // speed falls, each step by more than the unsettled remainder.
+/// (b) Through the operation quadrant the torque rises strictly as the
+/// speed falls, each step by more than the unsettled remainder.
+fn assert_torque_rises_as_speed_falls(down: &[Value], settled_nm: f64) {
     for w in down.windows(2) {
         let (a, b) = (torque(&w[0]), torque(&w[1]));
         assert!(
@@ -298,13 +340,15 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
     }
     assert!(torque(&down[0]) < 0.0, "dragging: {}", down[0]);
     assert!(down[3..].iter().all(|p| torque(p) > 0.0));
+}
 
-    // (a) Zero torque at the no-load speed, literally: at the speed the
-    // same discrete motor turns at under zero load, the cycle's torque is
-    // zero within its standard deviation in the window, on both paths (a
-    // steady state of the torque-controlled motor is one of the
-    // speed-controlled motor at its speed). Measured: -1.9e-5 N m against
-    // a std of 5e-4 N m in a cold run at that speed.
+/// (a) Zero torque at the no-load speed, literally: at the speed the
+/// same discrete motor turns at under zero load, the cycle's torque is
+/// zero within its standard deviation in the window, on both paths (a
+/// steady state of the torque-controlled motor is one of the
+/// speed-controlled motor at its speed). Measured: -1.9e-5 N m against
+/// a std of 5e-4 N m in a cold run at that speed.
+fn assert_zero_torque_at_the_transient_no_load_speed(points: &[Value], down: &[Value], nt: f64) {
     let up_nt = points
         .iter()
         .find(|p| p["path"] == "up" && p["inputs"][0][1].as_f64() == Some(nt))
@@ -317,10 +361,21 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
         );
         assert!(t.abs() < sd, "torque {t} at the no-load speed, std {sd}");
     }
-    // At the steady engine's no-load speed the torque is the contact
-    // layer's discretization error (linear interpolation between the
-    // neighbours at +-30 rpm, printed, differs by the curvature: measured
-    // -0.0096 against -0.0115 N m).
+}
+
+/// (a, continued) At the steady engine's no-load speed the torque is the
+/// contact layer's discretization error, which shrinks with the point
+/// spacing and extrapolates to zero (linear interpolation between the
+/// neighbours at +-30 rpm, printed, differs by the curvature: measured
+/// -0.0096 against -0.0115 N m).
+fn assert_no_load_torque_converges_with_spacing(
+    dir: &Path,
+    cycle: &CycleRun,
+    down: &[Value],
+    n0: f64,
+    settled_nm: f64,
+) {
+    let (out, points) = (&cycle.out, &cycle.points);
     let t64 = torque(&down[1]);
     let std64 = num(&down[1], "torque_std_nm");
     let interpolated = 0.5 * (torque(&down[0]) + torque(&down[3]));
@@ -381,15 +436,17 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
         lo - settled_nm <= 0.0 && 0.0 <= hi + settled_nm,
         "zero torque outside [{lo}, {hi}] +- {settled_nm}"
     );
+}
 
-    // (c) The mirror: the same cycle at phase 180 degrees with the speeds
-    // negated, point by point from the same states mirrored. `usm study`
-    // would run the mirrored cycle as an ascending one (-363.6 up to
-    // -100 rpm), but `phase_deg` alone does not mirror the start (the
-    // drive's initial phase, `start_phase_deg`, must turn too). So the
-    // down path's own resolved scenarios are mirrored and chained by hand,
-    // each warm-started from the previous one's end as the study does
-    // (`usm run points/<key>.toml --from PREVIOUS.mcap`).
+/// (c) The mirror: the same cycle at phase 180 degrees with the speeds
+/// negated, point by point from the same states mirrored. `usm study`
+/// would run the mirrored cycle as an ascending one (-363.6 up to
+/// -100 rpm), but `phase_deg` alone does not mirror the start (the
+/// drive's initial phase, `start_phase_deg`, must turn too). So the
+/// down path's own resolved scenarios are mirrored and chained by hand,
+/// each warm-started from the previous one's end as the study does
+/// (`usm run points/<key>.toml --from PREVIOUS.mcap`).
+fn assert_mirror_image(dir: &Path, out: &Path, down: &[Value]) {
     let mut previous: Option<PathBuf> = None;
     let mut worst = 0.0_f64;
     for (k, p) in down.iter().enumerate() {
@@ -437,7 +494,6 @@ fn settled_speed_cycle_crosses_zero_at_the_no_load_speed_falls_and_mirrors() {
         previous = Some(mcap);
     }
     eprintln!("largest mirror deviation of the torque: {worst:.2e} N m");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The steady and the transient engine on the same characteristic.

@@ -395,9 +395,14 @@ impl ConvergenceStudy {
                 Some(r) => format!("{r:.2}"),
                 None => "-".to_string(),
             };
+            let relative = format!(
+                "{:.4} ({:.1} %)",
+                errors[k],
+                100.0 * errors[k] / reference.mean_torque_nm.abs()
+            );
             out += &format!(
-                "  {per_wave:>21}   {:>12.6}   {:>24.3e}   {ratio:>11}   {:>8.1}\n",
-                run.mean_torque_nm, errors[k], run.summary.wall_s
+                "  {per_wave:>21}   {:>12.6}   {relative:>24}   {ratio:>11}   {:>8.1}\n",
+                run.mean_torque_nm, run.summary.wall_s
             );
         }
         out += &format!(
@@ -546,19 +551,19 @@ mod tests {
 
     #[test]
     fn convergence_ratios_tell_second_from_first_order() {
-        // Second order: e_k = C (h_k^2 - h_ref^2), so 32 -> 64 gives
-        // (1 - 1/1024) / (1/4 - 1/1024) and 64 -> 128 (1/4 - 1/256) / (1/16 - 1/256).
+        // Second order: e_k = C (h_k^2 - h_ref^2), h_ref = h_32 / 32, so 32 -> 64
+        // gives (1 - 1/1024) / (1/4 - 1/1024) and 64 -> 128 (1/4 - 1/1024) / (1/16 - 1/1024).
         let second = study_of_order(2);
         let ratios = second.ratios();
         let want = [
             (1.0 - 1.0 / 1024.0) / (0.25 - 1.0 / 1024.0),
-            (0.25 - 1.0 / 256.0) / (1.0 / 16.0 - 1.0 / 256.0),
+            (0.25 - 1.0 / 1024.0) / (1.0 / 16.0 - 1.0 / 1024.0),
         ];
         for (r, w) in ratios.iter().zip(want) {
             assert!((r - w).abs() < 1e-9 * w, "{r} vs {w}");
         }
         assert_eq!(second.target_line().met, Some(true));
-        // First order: (1 - 1/32) / (1/2 - 1/32) = 2.07 and 2.29: missed.
+        // First order: (1 - 1/32) / (1/2 - 1/32) = 2.07 and (1/2 - 1/32) / (1/4 - 1/32) = 2.14: missed.
         let first = study_of_order(1);
         assert!(first.ratios().iter().all(|&r| r < 2.3));
         assert_eq!(first.target_line().met, Some(false));

@@ -149,7 +149,7 @@ struct BenchArgs {
     /// Measure the layer's convergence in the point spacing: the 1 ms
     /// benchmark with the law at 32, 64 and 128 layer points per wavelength
     /// against 1,024, the error of the window-mean torque and its ratio per
-    /// doubling (second order gives 4; the target is 3.5). About 5 minutes.
+    /// doubling (second order gives 4; the target is 3.5). About 80 seconds.
     #[arg(long)]
     convergence: bool,
 }
@@ -326,7 +326,7 @@ fn bench_targets(
     });
     lines.push(bench::TargetLine {
         name: "second order in the point spacing".to_string(),
-        measured: "not measured here: usm bench --convergence (32, 64, 128 points per wavelength against 1,024; about 5 minutes)".to_string(),
+        measured: "not measured here: usm bench --convergence (32, 64, 128 points per wavelength against 1,024; about 80 s)".to_string(),
         target: ">= 3.5x per doubling".to_string(),
         met: None,
     });

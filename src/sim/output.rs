@@ -464,19 +464,104 @@ fn object_schema(title: &str, props: &[(&str, &str)]) -> serde_json::Value {
     json!({"title": title, "type": "object", "properties": p})
 }
 
+const NUM: &str = "number";
+const ARR: &str = "array";
+const INT: &str = "integer";
+
+/// The fields of each `usm` topic's JSON schema, with their JSON types.
+const STATOR_MODES_FIELDS: &[(&str, &str)] = &[
+    ("q_m", ARR),
+    ("v_m_s", ARR),
+    ("harmonic_amplitude_m", ARR),
+    ("operating_cos_m", NUM),
+    ("operating_sin_m", NUM),
+    ("operating_amplitude_m", NUM),
+];
+const ROTOR_MODES_FIELDS: &[(&str, &str)] =
+    &[("q_m", ARR), ("v_m_s", ARR), ("harmonic_amplitude_m", ARR)];
+const ROTOR_FIELDS: &[(&str, &str)] = &[
+    ("angle_deg", NUM),
+    ("speed_rpm", NUM),
+    ("torque_nm", NUM),
+    ("load_torque_nm", NUM),
+    ("speed_bound_rpm", NUM),
+    ("flexible_speed_bound_rpm", NUM),
+];
+const ELECTRICAL_FIELDS: &[(&str, &str)] = &[
+    ("voltage_a_v", NUM),
+    ("voltage_b_v", NUM),
+    ("current_a_a", NUM),
+    ("current_b_a", NUM),
+    ("input_power_w", NUM),
+    ("output_power_w", NUM),
+    ("stator_damping_w", NUM),
+    ("rotor_damping_w", NUM),
+    ("slip_w", NUM),
+    ("layer_viscous_w", NUM),
+    ("frequency_hz", NUM),
+];
+const PROBES_FIELDS: &[(&str, &str)] = &[
+    ("positions_m", ARR),
+    ("stator_displacement_m", ARR),
+    ("stator_velocity_m_s", ARR),
+    ("rotor_displacement_m", ARR),
+    ("rotor_velocity_m_s", ARR),
+];
+const CONTACT_FIELDS: &[(&str, &str)] = &[
+    ("zones", INT),
+    ("contact_fraction", NUM),
+    ("stick_fraction", NUM),
+    ("normal_force_n", NUM),
+    ("tangential_force_n", NUM),
+    ("zone_starts_m", ARR),
+    ("zone_ends_m", ARR),
+];
+const EVENT_FIELDS: &[(&str, &str)] = &[
+    ("kind", "string"),
+    ("time_s", NUM),
+    ("located_within_s", NUM),
+    ("zones_before", INT),
+    ("zones_after", INT),
+    ("location_m", NUM),
+    ("location_wavelengths", NUM),
+];
+const BODY_HARMONIC_POWER_FIELDS: &[(&str, &str)] = &[
+    ("normal_elastic_w", ARR),
+    ("normal_viscous_w", ARR),
+    ("tangential_w", ARR),
+    ("damping_w", ARR),
+    ("energy_j", ARR),
+];
+
+/// A channel whose schema is `schema_name` with `fields`.
+fn usm_channel(
+    rec: &mut Recorder,
+    topic: &str,
+    schema_name: &str,
+    fields: &[(&str, &str)],
+) -> Result<ChannelId, String> {
+    rec.add_channel(topic, schema_name, &object_schema(schema_name, fields))
+        .map_err(record_error)
+}
+
+/// A channel with one of the embedded Foxglove schemas.
+fn foxglove_channel(
+    rec: &mut Recorder,
+    topic: &str,
+    schema_name: &str,
+    schema_text: &str,
+) -> Result<ChannelId, String> {
+    let schema: serde_json::Value =
+        serde_json::from_str(schema_text).expect("embedded Foxglove schema is JSON");
+    rec.add_channel(topic, schema_name, &schema)
+        .map_err(record_error)
+}
+
+/// Every channel of a run, added in a fixed order (their ids are part of
+/// the file's bytes).
 fn add_channels(rec: &mut Recorder, scene: bool, powers: bool) -> Result<Channels, String> {
-    let e = |e: crate::record::RecordError| e.to_string();
     let harmonic_power = if powers {
-        let body = object_schema(
-            "usm.BodyHarmonicPower",
-            &[
-                ("normal_elastic_w", "array"),
-                ("normal_viscous_w", "array"),
-                ("tangential_w", "array"),
-                ("damping_w", "array"),
-                ("energy_j", "array"),
-            ],
-        );
+        let body = object_schema("usm.BodyHarmonicPower", BODY_HARMONIC_POWER_FIELDS);
         Some(
             rec.add_channel(
                 "/harmonic_power",
@@ -484,173 +569,46 @@ fn add_channels(rec: &mut Recorder, scene: bool, powers: bool) -> Result<Channel
                 &json!({"title": "usm.HarmonicPower", "type": "object",
                         "properties": {"stator": body, "rotor": body}}),
             )
-            .map_err(e)?,
+            .map_err(record_error)?,
         )
     } else {
         None
     };
-    let schema = |text: &str| -> serde_json::Value {
-        serde_json::from_str(text).expect("embedded Foxglove schema is JSON")
-    };
-    let log = rec
-        .add_channel(
-            "/log",
-            "foxglove.Log",
-            &schema(crate::record::FOXGLOVE_LOG_SCHEMA),
-        )
-        .map_err(e)?;
+    let log = foxglove_channel(
+        rec,
+        "/log",
+        "foxglove.Log",
+        crate::record::FOXGLOVE_LOG_SCHEMA,
+    )?;
     let scene = if scene {
-        Some(
-            rec.add_channel(
-                "/scene",
-                "foxglove.SceneUpdate",
-                &schema(crate::record::FOXGLOVE_SCENE_UPDATE_SCHEMA),
-            )
-            .map_err(e)?,
-        )
+        Some(foxglove_channel(
+            rec,
+            "/scene",
+            "foxglove.SceneUpdate",
+            crate::record::FOXGLOVE_SCENE_UPDATE_SCHEMA,
+        )?)
     } else {
         None
     };
-    let num = "number";
-    let arr = "array";
+    let energy_fields: Vec<(&str, &str)> = ENERGY_NAMES
+        .iter()
+        .map(|n| (*n, NUM))
+        .chain([
+            ("stored_j", NUM),
+            ("rig_work_j", NUM),
+            ("supplied_j", NUM),
+            ("balance_residual_j", NUM),
+        ])
+        .collect();
     Ok(Channels {
-        stator: rec
-            .add_channel(
-                "/stator/modes",
-                "usm.StatorModes",
-                &object_schema(
-                    "usm.StatorModes",
-                    &[
-                        ("q_m", arr),
-                        ("v_m_s", arr),
-                        ("harmonic_amplitude_m", arr),
-                        ("operating_cos_m", num),
-                        ("operating_sin_m", num),
-                        ("operating_amplitude_m", num),
-                    ],
-                ),
-            )
-            .map_err(e)?,
-        rotor_modes: rec
-            .add_channel(
-                "/rotor/modes",
-                "usm.RotorModes",
-                &object_schema(
-                    "usm.RotorModes",
-                    &[("q_m", arr), ("v_m_s", arr), ("harmonic_amplitude_m", arr)],
-                ),
-            )
-            .map_err(e)?,
-        rotor: rec
-            .add_channel(
-                "/rotor/state",
-                "usm.Rotor",
-                &object_schema(
-                    "usm.Rotor",
-                    &[
-                        ("angle_deg", num),
-                        ("speed_rpm", num),
-                        ("torque_nm", num),
-                        ("load_torque_nm", num),
-                        ("speed_bound_rpm", num),
-                        ("flexible_speed_bound_rpm", num),
-                    ],
-                ),
-            )
-            .map_err(e)?,
-        electrical: rec
-            .add_channel(
-                "/electrical",
-                "usm.Electrical",
-                &object_schema(
-                    "usm.Electrical",
-                    &[
-                        ("voltage_a_v", num),
-                        ("voltage_b_v", num),
-                        ("current_a_a", num),
-                        ("current_b_a", num),
-                        ("input_power_w", num),
-                        ("output_power_w", num),
-                        ("stator_damping_w", num),
-                        ("rotor_damping_w", num),
-                        ("slip_w", num),
-                        ("layer_viscous_w", num),
-                        ("frequency_hz", num),
-                    ],
-                ),
-            )
-            .map_err(e)?,
-        probes: rec
-            .add_channel(
-                "/probes",
-                "usm.Probes",
-                &object_schema(
-                    "usm.Probes",
-                    &[
-                        ("positions_m", arr),
-                        ("stator_displacement_m", arr),
-                        ("stator_velocity_m_s", arr),
-                        ("rotor_displacement_m", arr),
-                        ("rotor_velocity_m_s", arr),
-                    ],
-                ),
-            )
-            .map_err(e)?,
-        contact: rec
-            .add_channel(
-                "/contact",
-                "usm.Contact",
-                &object_schema(
-                    "usm.Contact",
-                    &[
-                        ("zones", "integer"),
-                        ("contact_fraction", num),
-                        ("stick_fraction", num),
-                        ("normal_force_n", num),
-                        ("tangential_force_n", num),
-                        ("zone_starts_m", arr),
-                        ("zone_ends_m", arr),
-                    ],
-                ),
-            )
-            .map_err(e)?,
-        energy: rec
-            .add_channel(
-                "/energy",
-                "usm.Energy",
-                &object_schema(
-                    "usm.Energy",
-                    &ENERGY_NAMES
-                        .iter()
-                        .map(|n| (*n, "number"))
-                        .chain([
-                            ("stored_j", "number"),
-                            ("rig_work_j", "number"),
-                            ("supplied_j", "number"),
-                            ("balance_residual_j", "number"),
-                        ])
-                        .collect::<Vec<_>>(),
-                ),
-            )
-            .map_err(e)?,
-        events: rec
-            .add_channel(
-                "/events",
-                "usm.Event",
-                &object_schema(
-                    "usm.Event",
-                    &[
-                        ("kind", "string"),
-                        ("time_s", num),
-                        ("located_within_s", num),
-                        ("zones_before", "integer"),
-                        ("zones_after", "integer"),
-                        ("location_m", num),
-                        ("location_wavelengths", num),
-                    ],
-                ),
-            )
-            .map_err(e)?,
+        stator: usm_channel(rec, "/stator/modes", "usm.StatorModes", STATOR_MODES_FIELDS)?,
+        rotor_modes: usm_channel(rec, "/rotor/modes", "usm.RotorModes", ROTOR_MODES_FIELDS)?,
+        rotor: usm_channel(rec, "/rotor/state", "usm.Rotor", ROTOR_FIELDS)?,
+        electrical: usm_channel(rec, "/electrical", "usm.Electrical", ELECTRICAL_FIELDS)?,
+        probes: usm_channel(rec, "/probes", "usm.Probes", PROBES_FIELDS)?,
+        contact: usm_channel(rec, "/contact", "usm.Contact", CONTACT_FIELDS)?,
+        energy: usm_channel(rec, "/energy", "usm.Energy", &energy_fields)?,
+        events: usm_channel(rec, "/events", "usm.Event", EVENT_FIELDS)?,
         log,
         scene,
         harmonic_power,
@@ -674,7 +632,7 @@ fn add_channels(rec: &mut Recorder, scene: bool, powers: bool) -> Result<Channel
                     }
                 }),
             )
-            .map_err(e)?,
+            .map_err(record_error)?,
     })
 }
 
@@ -727,38 +685,11 @@ pub(super) fn write_sample(
     y: &[f64],
     track: &mut SampleTrack,
 ) -> Result<(f64, f64), String> {
-    let SampleTrack {
-        scratch,
-        tail,
-        tail_from_s,
-        stored0_j: stored0,
-        prev_states,
-    } = track;
-    let (tail_from_s, stored0) = (*tail_from_s, *stored0);
-    let e = |e: crate::record::RecordError| e.to_string();
     let time_ns = (t * 1e9).round() as u64;
     if let Some(channel) = ch.harmonic_power {
-        // Full-ring values, as the other topics.
-        let p = system.harmonic_powers(t, y);
-        let frac = system.model.geometry.ring_fraction;
-        let ring = |v: &[f64]| v.iter().map(|x| x / frac).collect::<Vec<_>>();
-        let body = |b: &super::system::BodyHarmonicPowers| {
-            json!({
-                "normal_elastic_w": ring(&b.normal_elastic_w),
-                "normal_viscous_w": ring(&b.normal_viscous_w),
-                "tangential_w": ring(&b.tangential_w),
-                "damping_w": ring(&b.damping_w),
-                "energy_j": ring(&b.energy_j),
-            })
-        };
-        rec.write_json(
-            channel,
-            time_ns,
-            &json!({"stator": body(&p.stator), "rotor": body(&p.rotor)}),
-        )
-        .map_err(e)?;
+        write_harmonic_power(rec, channel, system, t, y, time_ns)?;
     }
-    let d = system.evaluate(t, y, scratch);
+    let d = system.evaluate(t, y, &mut track.scratch);
     if let Some(scene) = ch.scene {
         let out = &system.model.scenario.output;
         let every = out.scene_every_samples.unwrap_or(1).max(1) as u64;
@@ -767,13 +698,71 @@ pub(super) fn write_sample(
             write_scene(rec, scene, system, time_ns, y)?;
         }
     }
-    let model = system.model;
-    let l = system.layout;
-    let frac = model.geometry.ring_fraction;
-    let n = model.geometry.n_waves;
-    let qs = &y[l.qs()];
+    let frac = system.model.geometry.ring_fraction;
     let speed_rpm = -d.rotor_speed_m_s / system.radius_m * 60.0 / (2.0 * std::f64::consts::PI);
     let torque_nm = -d.rigid_force_n * system.torque_per_model_force_m;
+    write_modes(rec, ch, system, y, time_ns)?;
+    write_rotor(rec, ch.rotor, system, t, y, time_ns, (speed_rpm, torque_nm))?;
+    let p = d.powers;
+    let p_out = p[7] / frac;
+    write_electrical(rec, ch.electrical, &d, frac, time_ns)?;
+    write_probes(rec, ch.probes, system, y, time_ns)?;
+    write_contact(rec, ch.contact, system, &mut track.prev_states, time_ns)?;
+    let (residual, scale) = write_energy(rec, ch.energy, system, t, y, track.stored0_j, time_ns)?;
+    if t >= track.tail_from_s {
+        track
+            .tail
+            .push((t, speed_rpm, torque_nm, p[0] / frac, p_out));
+    }
+    // Below a picojoule supplied (the first steps) the ratio means nothing.
+    let rel = if scale > 1e-12 { residual / scale } else { 0.0 };
+    Ok((rel, speed_rpm))
+}
+
+fn record_error(e: crate::record::RecordError) -> String {
+    e.to_string()
+}
+
+/// `/harmonic_power`: the ledger of every harmonic, full-ring values as the other topics.
+fn write_harmonic_power(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &mut MotorSystem,
+    t: f64,
+    y: &[f64],
+    time_ns: u64,
+) -> Result<(), String> {
+    let p = system.harmonic_powers(t, y);
+    let frac = system.model.geometry.ring_fraction;
+    let ring = |v: &[f64]| v.iter().map(|x| x / frac).collect::<Vec<_>>();
+    let body = |b: &super::system::BodyHarmonicPowers| {
+        json!({
+            "normal_elastic_w": ring(&b.normal_elastic_w),
+            "normal_viscous_w": ring(&b.normal_viscous_w),
+            "tangential_w": ring(&b.tangential_w),
+            "damping_w": ring(&b.damping_w),
+            "energy_j": ring(&b.energy_j),
+        })
+    };
+    rec.write_json(
+        channel,
+        time_ns,
+        &json!({"stator": body(&p.stator), "rotor": body(&p.rotor)}),
+    )
+    .map_err(record_error)
+}
+
+/// `/stator/modes` and `/rotor/modes`: the modal coordinates and amplitudes.
+fn write_modes(
+    rec: &mut Recorder,
+    ch: &Channels,
+    system: &MotorSystem,
+    y: &[f64],
+    time_ns: u64,
+) -> Result<(), String> {
+    let l = system.layout;
+    let n = system.model.geometry.n_waves;
+    let qs = &y[l.qs()];
     rec.write_json(
         ch.stator,
         time_ns,
@@ -785,63 +774,108 @@ pub(super) fn write_sample(
             "operating_amplitude_m": system.operating_amplitude(y),
         }),
     )
-    .map_err(e)?;
+    .map_err(record_error)?;
     rec.write_json(
         ch.rotor_modes,
         time_ns,
         &json!({"q_m": &y[l.qr()], "v_m_s": &y[l.vr()],
                 "harmonic_amplitude_m": harmonic_amplitudes(&y[l.qr()])}),
     )
-    .map_err(e)?;
+    .map_err(record_error)
+}
+
+/// `/rotor/state`: angle, speed, torques and the speed bounds.
+fn write_rotor(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &MotorSystem,
+    t: f64,
+    y: &[f64],
+    time_ns: u64,
+    (speed_rpm, torque_nm): (f64, f64),
+) -> Result<(), String> {
     let bounds = system.speed_bounds_rpm(t, y);
     let load_torque = match &system.load {
         super::system::Load::Torque(s) => s.value(t),
         super::system::Load::Speed(_) => torque_nm,
     };
     rec.write_json(
-        ch.rotor,
+        channel,
         time_ns,
         &json!({
-            "angle_deg": (-y[l.c()] / system.radius_m).to_degrees(),
+            "angle_deg": (-y[system.layout.c()] / system.radius_m).to_degrees(),
             "speed_rpm": speed_rpm, "torque_nm": torque_nm, "load_torque_nm": load_torque,
             "speed_bound_rpm": bounds.0, "flexible_speed_bound_rpm": bounds.1,
         }),
     )
-    .map_err(e)?;
+    .map_err(record_error)
+}
+
+/// `/electrical`: voltages, currents and the powers (full ring).
+fn write_electrical(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    d: &super::system::Diagnostics,
+    frac: f64,
+    time_ns: u64,
+) -> Result<(), String> {
     let p = d.powers;
-    let p_out = p[7] / frac;
     rec.write_json(
-        ch.electrical,
+        channel,
         time_ns,
         &json!({
             "voltage_a_v": d.voltages.a_v, "voltage_b_v": d.voltages.b_v,
             "current_a_a": d.current_a / frac, "current_b_a": d.current_b / frac,
-            "input_power_w": p[0] / frac, "output_power_w": p_out,
+            "input_power_w": p[0] / frac, "output_power_w": p[7] / frac,
             "stator_damping_w": p[1] / frac, "rotor_damping_w": p[2] / frac,
             "slip_w": p[3] / frac, "layer_viscous_w": (p[4] + p[5]) / frac,
             "frequency_hz": d.voltages.frequency_hz,
         }),
     )
-    .map_err(e)?;
-    // Virtual vibrometer: two laboratory points a quarter wavelength apart (seed Fig. 4.2).
+    .map_err(record_error)
+}
+
+/// `/probes`: a virtual vibrometer, two laboratory points a quarter
+/// wavelength apart (seed Fig. 4.2).
+fn write_probes(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &MotorSystem,
+    y: &[f64],
+    time_ns: u64,
+) -> Result<(), String> {
+    let model = system.model;
+    let l = system.layout;
     let lambda = model.geometry.wavelength_m;
     let positions = [0.0, 0.25 * lambda];
     let sb = &model.stator_basis;
     let rb = &model.rotor_basis;
     let probe = |b: &FourierBasis, q: &[f64]| positions.map(|x| b.value(q, x));
     rec.write_json(
-        ch.probes,
+        channel,
         time_ns,
         &json!({
             "positions_m": positions,
-            "stator_displacement_m": probe(sb, qs), "stator_velocity_m_s": probe(sb, &y[l.vs()]),
+            "stator_displacement_m": probe(sb, &y[l.qs()]), "stator_velocity_m_s": probe(sb, &y[l.vs()]),
             "rotor_displacement_m": probe(rb, &y[l.qr()]), "rotor_velocity_m_s": probe(rb, &y[l.vr()]),
         }),
     )
-    .map_err(e)?;
+    .map_err(record_error)
+}
+
+/// `/contact`: the zones, the contact and stick fractions, the resultants,
+/// and how many points changed state since the previous sample.
+fn write_contact(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &MotorSystem,
+    prev_states: &mut Vec<u8>,
+    time_ns: u64,
+) -> Result<(), String> {
+    let model = system.model;
+    let frac = model.geometry.ring_fraction;
     let ws = &system.ws;
     let zones = ws.zones.len();
-    // Points whose contact/stick state differs from the previous sample.
     let switches = if prev_states.len() == ws.point_state.len() {
         prev_states
             .iter()
@@ -855,7 +889,7 @@ pub(super) fn write_sample(
     prev_states.extend_from_slice(&ws.point_state);
     let contact_len: f64 = ws.zones.iter().map(|z| z.end_m - z.start_m).sum();
     rec.write_json(
-        ch.contact,
+        channel,
         time_ns,
         &json!({
             "zones": zones,
@@ -868,7 +902,22 @@ pub(super) fn write_sample(
             "point_switches": switches,
         }),
     )
-    .map_err(e)?;
+    .map_err(record_error)
+}
+
+/// `/energy`: the accumulators, the stored energy since the start, the
+/// rig's work, the energy supplied and the balance's residual. Returns the
+/// residual and the energy supplied (model strip).
+fn write_energy(
+    rec: &mut Recorder,
+    channel: ChannelId,
+    system: &mut MotorSystem,
+    t: f64,
+    y: &[f64],
+    stored0: f64,
+    time_ns: u64,
+) -> Result<(f64, f64), String> {
+    let frac = system.model.geometry.ring_fraction;
     let (acc_buf, stored_now) = system.energy_account(t, y);
     let acc = &acc_buf[..];
     let stored = stored_now - stored0;
@@ -887,13 +936,7 @@ pub(super) fn write_sample(
         json!(energy_supplied_scale(acc) / frac),
     );
     energy.insert("balance_residual_j".into(), json!(residual / frac));
-    rec.write_json(ch.energy, time_ns, &serde_json::Value::Object(energy))
-        .map_err(e)?;
-    if t >= tail_from_s {
-        tail.push((t, speed_rpm, torque_nm, p[0] / frac, p_out));
-    }
-    let scale = energy_supplied_scale(acc);
-    // Below a picojoule supplied (the first steps) the ratio means nothing.
-    let rel = if scale > 1e-12 { residual / scale } else { 0.0 };
-    Ok((rel, speed_rpm))
+    rec.write_json(channel, time_ns, &serde_json::Value::Object(energy))
+        .map_err(record_error)?;
+    Ok((residual, energy_supplied_scale(acc)))
 }

@@ -14,6 +14,12 @@
 //!
 //! Run: `cargo run --release --example multirate_probe -- [duration_s] [rtol]`
 //! (defaults 3e-4 s and 1e-7, on the dragging benchmark `usr60-dragging`).
+//! Settings: `USM_PROBE_ACCUMULATORS=1` puts the energy accumulators in the
+//! slow norm, `USM_PROBE_SHEAR_NORM=1` re-solves the points along the
+//! embedding's path and puts their shear in it, `USM_PROBE_HMAX=f` caps the
+//! slow step at `f` of the sample spacing, `USM_PROBE_INNER=f` sets the inner
+//! tolerance to `f` of the slow one, `USM_PROBE_ROTOR_HARMONICS=N` keeps N
+//! rotor harmonics.
 
 use std::time::Instant;
 
@@ -184,10 +190,12 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
     // The error norm: the structure and rotor (`USM_PROBE_ACCUMULATORS=1`
     // adds the energy accumulators).
     let with_energy = std::env::var("USM_PROBE_ACCUMULATORS").is_ok_and(|v| v == "1");
+    let with_shear = std::env::var("USM_PROBE_SHEAR_NORM").is_ok_and(|v| v == "1");
     let controlled: Vec<usize> = slow
         .iter()
         .copied()
         .filter(|k| with_energy || !layout.energy().contains(k))
+        .chain(shear.clone().filter(|_| with_shear))
         .collect();
     let period = 1.0 / model.scenario.excitation.frequency_hz;
     // `USM_PROBE_HMAX=f` caps the slow step at `f` of the sample spacing.
@@ -273,6 +281,38 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
                 v += h * (w0 + 0.5 * w1) * f[k];
             }
             y_embedded[k] = v;
+        }
+        // With `USM_PROBE_SHEAR_NORM=1` the points are re-solved along the
+        // embedding's path too, so the norm sees the coupling error.
+        if with_shear {
+            let (t0, length_s) = (t + c[s - 2] * h, (c[s - 1] - c[s - 2]) * h);
+            let start = &stage_y[s - 2];
+            stage_buffer.copy_from_slice(start);
+            let mut stage = StageShear {
+                system: &mut system,
+                slow: &slow,
+                shear: shear.clone(),
+                y0: start,
+                slopes: &slopes[..],
+                method,
+                row: s,
+                t0,
+                length_s,
+                step_s: h,
+                y: &mut stage_buffer,
+                dydt: &mut inner_dydt,
+            };
+            let stats = inner
+                .integrate(
+                    &mut stage,
+                    t0,
+                    &start[shear.clone()],
+                    t0 + length_s,
+                    &mut (),
+                )
+                .unwrap();
+            inner_steps += stats.accepted_steps + stats.rejected_steps;
+            y_embedded[shear.clone()].copy_from_slice(inner.state());
         }
         let weighted = |k: usize| {
             let scale = atol[k] + rtol[k] * y[k].abs().max(y_new[k].abs());

@@ -129,6 +129,30 @@ struct Work {
     mu_scale: f64,
 }
 
+/// A converged point of the branch (scaled), its unit tangent and the
+/// extended Jacobian there (the chord Jacobian of the next corrector).
+struct ArcPoint {
+    y: Vec<f64>,
+    t: Vec<f64>,
+    jac: DMatrix<f64>,
+}
+
+/// The next step length after a corrector of `its` iterations: the
+/// parameter advances by at most `h_max` per step; the arclength may be
+/// longer where the state changes fast (near resonance). Chord iterations
+/// cost one evaluation each, a Jacobian ~25: long steps with more chord
+/// iterations are cheaper.
+fn next_step_length(h: f64, its: usize, h_max: f64, parameter_rate: f64) -> f64 {
+    let h_cap = h_max / parameter_rate.abs().max(0.05);
+    if its <= 6 {
+        (1.5 * h).min(h_cap)
+    } else if its <= 10 {
+        h.min(h_cap)
+    } else {
+        0.7 * h
+    }
+}
+
 impl Branch {
     /// Parameter ranges `[lo, hi]` of the segments between turning points
     /// (adjacent segments share their turning point).
@@ -405,7 +429,9 @@ impl SteadySolver<'_> {
     }
 
     /// Continues the steady state of `op` in `options.parameter` from
-    /// `start` to `end` (`guess`: unknowns at the start, else solved cold).
+    /// `start` to `end` (`guess`: unknowns at the start, else solved cold):
+    /// predictor and chord corrector, the end solved exactly, turning points
+    /// located, a closed branch stopped at its start, the step controlled.
     pub fn continuation(
         &mut self,
         op: &OperatingPoint,
@@ -423,8 +449,97 @@ impl SteadySolver<'_> {
         }
         let evals0 = self.evaluations;
         let op0 = par.apply(op, options.start);
-        let first = self.solve(&op0, guess)?;
-        let fr0 = self.frame(&op0)?;
+        let (mut w, mut at) = self.branch_start(op, &op0, options, guess)?;
+        let nu = at.y.len() - 1;
+        let mu_scale = w.mu_scale;
+        let h_max = 1.0 / (options.points.max(2) - 1) as f64;
+        let mut h = 0.25 * h_max;
+        let mut points = vec![self.branch_point(op, par, &w, &at.y, at.t[nu], false)?];
+        let mut turning = Vec::new();
+        let mut end_error = None;
+        let mut closed = false;
+        let y_start = at.y.clone();
+        let end_mu = options.end / mu_scale;
+        let mut steps = 0;
+        while steps < options.max_steps {
+            steps += 1;
+            let Some((yn, its)) =
+                self.predict_correct(op, par, &w, &at, h, options.corrector_iterations)
+            else {
+                h *= 0.5;
+                if h < 1e-7 * h_max {
+                    return Err(SteadyError::NotConverged {
+                        point: self.describe(&par.apply(op, at.y[nu] * mu_scale)),
+                        residual: f64::NAN,
+                        tolerance: self.options.tolerance,
+                        iterations: steps,
+                        equation: "continuation corrector (step length below 1e-7 of the largest)"
+                            .into(),
+                    });
+                }
+                continue;
+            };
+            // Passed the end: finish exactly there with the parameter fixed.
+            if (yn[nu] - end_mu) * span.signum() > 0.0 {
+                match self.solve_at_end(op, options, &w, &at, &yn) {
+                    Ok(p) => points.push(p),
+                    Err(e) => end_error = Some(e.to_string()),
+                }
+                break;
+            }
+            let next = self.arc_point(op, par, &mut w, yn, &at.t)?;
+            if next.t[nu] * at.t[nu] < 0.0 {
+                let tp = self.locate_turning_point(op, options, &w, &at, h, &next)?;
+                turning.push(points.len());
+                points.push(tp);
+                if options.max_turning_points > 0 && turning.len() >= options.max_turning_points {
+                    points.push(self.branch_point(op, par, &w, &next.y, next.t[nu], false)?);
+                    break;
+                }
+            }
+            // After two turning points the branch may come back through its
+            // start: without this test a loop is followed round until max_steps.
+            if turning.len() >= 2 {
+                if let Some(p) = self.closing_point(&op0, options, &w, &at, &next, &y_start)? {
+                    points.push(p);
+                    closed = true;
+                    break;
+                }
+            }
+            points.push(self.branch_point(op, par, &w, &next.y, next.t[nu], false)?);
+            // Folded back behind the start by half the range: the branch
+            // does not reach the end (a quasi-static sweep would jump).
+            let back = (next.y[nu] - options.start / mu_scale) * span.signum();
+            if back < -0.5 {
+                break;
+            }
+            h = next_step_length(h, its, h_max, next.t[nu]);
+            at = next;
+        }
+        Ok(Branch {
+            parameter: par,
+            points,
+            turning_points: turning,
+            end_error,
+            closed,
+            steps,
+            contact_evaluations: self.evaluations - evals0,
+        })
+    }
+
+    /// The branch's start: the state solved at `op0`, the scales fixed for
+    /// the run and the first tangent (towards the end).
+    fn branch_start(
+        &mut self,
+        op: &OperatingPoint,
+        op0: &OperatingPoint,
+        options: &ContinuationOptions,
+        guess: Option<&[f64]>,
+    ) -> Result<(Work, ArcPoint), SteadyError> {
+        let par = options.parameter;
+        let span = options.end - options.start;
+        let first = self.solve(op0, guess)?;
+        let fr0 = self.frame(op0)?;
         let x0 = first.unknowns.clone();
         let nu = x0.len();
         let mut col = self.column_scales(&fr0, &x0);
@@ -438,177 +553,169 @@ impl SteadySolver<'_> {
         };
         let mut y: Vec<f64> = (0..nu).map(|i| x0[i] / w.col[i]).collect();
         y.push(options.start / mu_scale);
-        w.row = self.rows_at(op, par, &w, &y)?;
+        let mut towards_end = vec![0.0; nu + 1];
+        towards_end[nu] = span.signum();
+        let at = self.arc_point(op, par, &mut w, y, &towards_end)?;
+        Ok((w, at))
+    }
+
+    /// The converged point `y` with the row scales there (kept in `w`), its
+    /// Jacobian and its tangent, oriented along `t_prev`.
+    fn arc_point(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &mut Work,
+        y: Vec<f64>,
+        t_prev: &[f64],
+    ) -> Result<ArcPoint, SteadyError> {
+        let nu = y.len() - 1;
+        w.row = self.rows_at(op, par, w, &y)?;
         let mut f = vec![0.0; nu];
-        self.scaled_residual(op, par, &w, &y, &mut f)?;
-        let mut jac = self.extended_jacobian(op, par, &w, &y, &f)?;
-        let mut prev_t = vec![0.0; nu + 1];
-        prev_t[nu] = span.signum();
-        let mut t = Self::tangent(&jac, &prev_t).ok_or_else(|| self.singular(op, &y, &w, par))?;
-        let h_max = 1.0 / (options.points.max(2) - 1) as f64;
-        let mut h = 0.25 * h_max;
-        let mut points = vec![self.branch_point(op, par, &w, &y, t[nu], false)?];
-        let mut turning = Vec::new();
-        let mut end_error = None;
-        let mut closed = false;
-        let y_start = y.clone();
-        let end_mu = options.end / mu_scale;
-        let mut steps = 0;
-        while steps < options.max_steps {
-            steps += 1;
-            let pred: Vec<f64> = y.iter().zip(&t).map(|(y, t)| y + h * t).collect();
-            let Some((yn, its)) =
-                self.correct(op, par, &w, &jac, &t, &pred, options.corrector_iterations)
-            else {
-                h *= 0.5;
-                if h < 1e-7 * h_max {
-                    return Err(SteadyError::NotConverged {
-                        point: self.describe(&par.apply(op, y[nu] * mu_scale)),
-                        residual: f64::NAN,
-                        tolerance: self.options.tolerance,
-                        iterations: steps,
-                        equation: "continuation corrector (step length below 1e-7 of the largest)"
-                            .into(),
-                    });
-                }
-                continue;
-            };
-            // Passed the end: finish exactly there with the parameter fixed.
-            if (yn[nu] - end_mu) * span.signum() > 0.0 {
-                let ope = par.apply(op, options.end);
-                let frac = (end_mu - y[nu]) / (yn[nu] - y[nu]);
-                let xg: Vec<f64> = (0..nu)
-                    .map(|i| (y[i] + frac * (yn[i] - y[i])) * w.col[i])
-                    .collect();
-                // The interpolated guess first, then the converged states on
-                // either side of the end (measured: the guess can miss where
-                // the rigid rotor's torque balance is flat, at no load). A
-                // failure of all three loses nothing already computed: the
-                // branch ends at its last converged point and says why.
-                let scaled = |v: &[f64]| -> Vec<f64> { (0..nu).map(|i| v[i] * w.col[i]).collect() };
-                let solved = self
-                    .solve(&ope, Some(&xg))
-                    .or_else(|e| self.solve(&ope, Some(&scaled(&y))).map_err(|_| e))
-                    .or_else(|e| self.solve(&ope, Some(&scaled(&yn))).map_err(|_| e));
-                match solved {
-                    Ok(st) => points.push(BranchPoint {
-                        parameter: options.end,
-                        parameter_rate: t[nu],
-                        turning_point: false,
-                        report: st.report,
-                        unknowns: st.unknowns,
-                    }),
-                    Err(e) => end_error = Some(e.to_string()),
-                }
-                break;
-            }
-            w.row = self.rows_at(op, par, &w, &yn)?;
-            self.scaled_residual(op, par, &w, &yn, &mut f)?;
-            let jn = self.extended_jacobian(op, par, &w, &yn, &f)?;
-            let tn = Self::tangent(&jn, &t).ok_or_else(|| self.singular(op, &yn, &w, par))?;
-            if tn[nu] * t[nu] < 0.0 {
-                // Turning point between y and yn: bisect on the step from y.
-                let (mut lo, mut hi) = (0.0, h);
-                let (mut tp_y, mut tp_t, mut tp_j) = (yn.clone(), tn.clone(), jn.clone());
-                for _ in 0..40 {
-                    let mid = 0.5 * (lo + hi);
-                    let pm: Vec<f64> = y.iter().zip(&t).map(|(y, t)| y + mid * t).collect();
-                    let Some((ym, _)) = self.correct(
-                        op,
-                        par,
-                        &w,
-                        &jac,
-                        &t,
-                        &pm,
-                        options.corrector_iterations + 10,
-                    ) else {
-                        break;
-                    };
-                    self.scaled_residual(op, par, &w, &ym, &mut f)?;
-                    let jm = self.extended_jacobian(op, par, &w, &ym, &f)?;
-                    let Some(tm) = Self::tangent(&jm, &t) else {
-                        break;
-                    };
-                    let done = tm[nu].abs() < TURNING_TOLERANCE;
-                    if tm[nu] * t[nu] > 0.0 {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                    (tp_y, tp_t, tp_j) = (ym, tm, jm);
-                    if done {
-                        break;
-                    }
-                }
-                let _ = tp_j;
-                let bp = self.branch_point(op, par, &w, &tp_y, tp_t[nu], true)?;
-                turning.push(points.len());
-                points.push(bp);
-                if options.max_turning_points > 0 && turning.len() >= options.max_turning_points {
-                    points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
-                    break;
-                }
-            }
-            // Back through the start value, in the start's direction, after
-            // two turning points: the branch is closed if the state there is
-            // the start's (scaled unknowns within CLOSURE_TOLERANCE); without
-            // this a loop is followed round until max_steps.
-            let mu0 = options.start / mu_scale;
-            if turning.len() >= 2
-                && (y[nu] - mu0) * span.signum() < 0.0
-                && (yn[nu] - mu0) * span.signum() >= 0.0
-            {
-                let frac = (mu0 - y[nu]) / (yn[nu] - y[nu]);
-                let gap = (0..nu)
-                    .map(|i| (y[i] + frac * (yn[i] - y[i]) - y_start[i]).abs())
-                    .fold(0.0, f64::max);
-                if gap < CLOSURE_TOLERANCE {
-                    let xg: Vec<f64> = (0..nu).map(|i| y_start[i] * w.col[i]).collect();
-                    let st = self.solve(&op0, Some(&xg))?;
-                    points.push(BranchPoint {
-                        parameter: options.start,
-                        parameter_rate: tn[nu],
-                        turning_point: false,
-                        report: st.report,
-                        unknowns: st.unknowns,
-                    });
-                    closed = true;
-                    break;
-                }
-            }
-            points.push(self.branch_point(op, par, &w, &yn, tn[nu], false)?);
-            // Folded back behind the start by half the range: the branch
-            // does not reach the end (a quasi-static sweep would jump).
-            let back = (yn[nu] - options.start / mu_scale) * span.signum();
-            y = yn;
-            if back < -0.5 {
-                break;
-            }
-            t = tn;
-            jac = jn;
-            prev_t.clone_from(&t);
-            // The parameter advances by at most h_max per step; the arclength
-            // may be longer where the state changes fast (near resonance).
-            let h_cap = h_max / t[nu].abs().max(0.05);
-            // Chord iterations cost one evaluation each, a Jacobian ~25:
-            // long steps with more chord iterations are cheaper.
-            h = if its <= 6 {
-                (1.5 * h).min(h_cap)
-            } else if its <= 10 {
-                h.min(h_cap)
-            } else {
-                0.7 * h
-            };
-        }
-        Ok(Branch {
-            parameter: par,
-            points,
-            turning_points: turning,
-            end_error,
-            closed,
-            steps,
-            contact_evaluations: self.evaluations - evals0,
+        self.scaled_residual(op, par, w, &y, &mut f)?;
+        let jac = self.extended_jacobian(op, par, w, &y, &f)?;
+        let t = Self::tangent(&jac, t_prev).ok_or_else(|| self.singular(op, &y, w, par))?;
+        Ok(ArcPoint { y, t, jac })
+    }
+
+    /// Predictor `y + h t` from `at`, corrected with its chord Jacobian.
+    fn predict_correct(
+        &mut self,
+        op: &OperatingPoint,
+        par: Parameter,
+        w: &Work,
+        at: &ArcPoint,
+        h: f64,
+        max_it: usize,
+    ) -> Option<(Vec<f64>, usize)> {
+        let pred: Vec<f64> = at.y.iter().zip(&at.t).map(|(y, t)| y + h * t).collect();
+        self.correct(op, par, w, &at.jac, &at.t, &pred, max_it)
+    }
+
+    /// The state at the end value, the step from `at` to `yn` having passed
+    /// it: the interpolated guess first, then the converged states on either
+    /// side of the end (measured: the guess can miss where the rigid rotor's
+    /// torque balance is flat, at no load). A failure of all three loses
+    /// nothing already computed: the branch ends at its last converged point
+    /// and says why.
+    fn solve_at_end(
+        &mut self,
+        op: &OperatingPoint,
+        options: &ContinuationOptions,
+        w: &Work,
+        at: &ArcPoint,
+        yn: &[f64],
+    ) -> Result<BranchPoint, SteadyError> {
+        let y = &at.y;
+        let nu = y.len() - 1;
+        let end_mu = options.end / w.mu_scale;
+        let ope = options.parameter.apply(op, options.end);
+        let frac = (end_mu - y[nu]) / (yn[nu] - y[nu]);
+        let xg: Vec<f64> = (0..nu)
+            .map(|i| (y[i] + frac * (yn[i] - y[i])) * w.col[i])
+            .collect();
+        let scaled = |v: &[f64]| -> Vec<f64> { (0..nu).map(|i| v[i] * w.col[i]).collect() };
+        let st = self
+            .solve(&ope, Some(&xg))
+            .or_else(|e| self.solve(&ope, Some(&scaled(y))).map_err(|_| e))
+            .or_else(|e| self.solve(&ope, Some(&scaled(yn))).map_err(|_| e))?;
+        Ok(BranchPoint {
+            parameter: options.end,
+            parameter_rate: at.t[nu],
+            turning_point: false,
+            report: st.report,
+            unknowns: st.unknowns,
         })
+    }
+
+    /// The turning point between `at` and `next` (`d mu / ds` changes sign):
+    /// bisection on the step from `at`, `h` the step to `next`, until
+    /// `|d mu / ds| <` [`TURNING_TOLERANCE`]; the last corrected point.
+    fn locate_turning_point(
+        &mut self,
+        op: &OperatingPoint,
+        options: &ContinuationOptions,
+        w: &Work,
+        at: &ArcPoint,
+        h: f64,
+        next: &ArcPoint,
+    ) -> Result<BranchPoint, SteadyError> {
+        let par = options.parameter;
+        let (y, t) = (&at.y, &at.t);
+        let nu = y.len() - 1;
+        let mut f = vec![0.0; nu];
+        let (mut lo, mut hi) = (0.0, h);
+        let (mut tp_y, mut tp_t) = (next.y.clone(), next.t.clone());
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            let pm: Vec<f64> = y.iter().zip(t).map(|(y, t)| y + mid * t).collect();
+            let Some((ym, _)) = self.correct(
+                op,
+                par,
+                w,
+                &at.jac,
+                t,
+                &pm,
+                options.corrector_iterations + 10,
+            ) else {
+                break;
+            };
+            self.scaled_residual(op, par, w, &ym, &mut f)?;
+            let jm = self.extended_jacobian(op, par, w, &ym, &f)?;
+            let Some(tm) = Self::tangent(&jm, t) else {
+                break;
+            };
+            let done = tm[nu].abs() < TURNING_TOLERANCE;
+            if tm[nu] * t[nu] > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            (tp_y, tp_t) = (ym, tm);
+            if done {
+                break;
+            }
+        }
+        self.branch_point(op, par, w, &tp_y, tp_t[nu], true)
+    }
+
+    /// The start re-solved at `op0` when the step from `at` to `next` comes
+    /// back through the start value in the start's direction with the state
+    /// there the start's (scaled unknowns within [`CLOSURE_TOLERANCE`]).
+    fn closing_point(
+        &mut self,
+        op0: &OperatingPoint,
+        options: &ContinuationOptions,
+        w: &Work,
+        at: &ArcPoint,
+        next: &ArcPoint,
+        y_start: &[f64],
+    ) -> Result<Option<BranchPoint>, SteadyError> {
+        let (y, yn) = (&at.y, &next.y);
+        let nu = y.len() - 1;
+        let span = options.end - options.start;
+        let mu0 = options.start / w.mu_scale;
+        let crosses_start =
+            (y[nu] - mu0) * span.signum() < 0.0 && (yn[nu] - mu0) * span.signum() >= 0.0;
+        if !crosses_start {
+            return Ok(None);
+        }
+        let frac = (mu0 - y[nu]) / (yn[nu] - y[nu]);
+        let gap = (0..nu)
+            .map(|i| (y[i] + frac * (yn[i] - y[i]) - y_start[i]).abs())
+            .fold(0.0, f64::max);
+        if gap < CLOSURE_TOLERANCE {
+            let xg: Vec<f64> = (0..nu).map(|i| y_start[i] * w.col[i]).collect();
+            let st = self.solve(op0, Some(&xg))?;
+            return Ok(Some(BranchPoint {
+                parameter: options.start,
+                parameter_rate: next.t[nu],
+                turning_point: false,
+                report: st.report,
+                unknowns: st.unknowns,
+            }));
+        }
+        Ok(None)
     }
 
     /// The steady state at `op` reached the way drivers start a motor: solved

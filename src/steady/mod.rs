@@ -35,6 +35,7 @@
 pub const NOISE_FLOOR_TOLERANCE: f64 = 1e-9;
 
 pub mod continuation;
+mod report;
 pub mod stability;
 
 use std::f64::consts::PI;
@@ -43,8 +44,8 @@ use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 use crate::contact::{
-    zone_reports, ContactError, ContactInputs, ContactOptions, ContactParameters, ContactSolution,
-    ContactSolver, ZoneReport,
+    ContactError, ContactInputs, ContactOptions, ContactParameters, ContactSolution, ContactSolver,
+    ZoneReport,
 };
 use crate::friction::FrictionLaw;
 use crate::model::{FourierBasis, Model};
@@ -1219,167 +1220,6 @@ impl<'m> SteadySolver<'m> {
         }
     }
 
-    /// Cold contact evaluation at the converged unknowns and the report.
-    fn finish(
-        &mut self,
-        fr: &Frame,
-        op: &OperatingPoint,
-        x: &[f64],
-        iterations: usize,
-    ) -> Result<SteadyState, SteadyError> {
-        let mut ev = Eval::default();
-        self.evaluate(fr, x, &mut ev, false)?;
-        std::mem::swap(&mut self.sol, &mut self.trial);
-        let (residual, _) = ev.norm_max();
-        let m = self.model;
-        let frac = self.ring_fraction;
-        let n = m.geometry.n_waves;
-        let (ci, si) = (FourierBasis::cos_index(n), FourierBasis::sin_index(n));
-        let c_dot = x[x.len() - 1];
-        let pz = &m.piezo;
-        let lifted = self.options.lifted_rotor;
-
-        // Currents: I = C V_dot + f . q_dot at t = 0 and a quarter period later
-        // (the operating pair turned by s pi/2, the only pair the electrodes see).
-        let (qd_c, qd_s) = (self.qsd[ci], self.qsd[si]);
-        let (qd_c1, qd_s1) = (-fr.direction * qd_s, fr.direction * qd_c);
-        let dphi = op.phase_deg.to_radians();
-        let (va, vb) = (op.voltage_a_v, op.voltage_b_v);
-        let w = fr.omega;
-        let cap = &pz.capacitance_f;
-        let (va_rate1, vb_rate1) = (0.0, -vb * w * (0.5 * PI + dphi).sin());
-        let i_at = |fa: &DVector<f64>, row: usize, ra: f64, rb: f64, vc: f64, vs: f64| {
-            cap[row][0] * ra + cap[row][1] * rb + fa[ci] * vc + fa[si] * vs
-        };
-        let ia0 = i_at(&pz.forcing_a, 0, fr.va_rate0, fr.vb_rate0, qd_c, qd_s);
-        let ia1 = i_at(&pz.forcing_a, 0, va_rate1, vb_rate1, qd_c1, qd_s1);
-        let ib0 = i_at(&pz.forcing_b, 1, fr.va_rate0, fr.vb_rate0, qd_c, qd_s);
-        let ib1 = i_at(&pz.forcing_b, 1, va_rate1, vb_rate1, qd_c1, qd_s1);
-        // Phasors x(t) = Re(X e^{i w t}): X = x(0) - i x(T/4); V_A = -i V_a, V_B = V_b e^{i dphi}.
-        let phasor = |i0: f64, i1: f64, v_re: f64, v_im: f64| {
-            let (i_re, i_im) = (i0 / frac, -i1 / frac);
-            // S = V conj(I) / 2
-            let s_re = 0.5 * (v_re * i_re + v_im * i_im);
-            let s_im = 0.5 * (v_im * i_re - v_re * i_im);
-            let v2 = v_re * v_re + v_im * v_im;
-            // Y = I / V = I conj(V) / |V|^2
-            let y_re = (i_re * v_re + i_im * v_im) / v2;
-            let y_im = (i_im * v_re - i_re * v_im) / v2;
-            // Lead of the current over the voltage, wrapped to (-180, 180].
-            let lead = (i_im.atan2(i_re) - v_im.atan2(v_re)).to_degrees();
-            let lead = 180.0 - (180.0 - lead).rem_euclid(360.0);
-            CurrentPhasor {
-                amplitude_a: i_re.hypot(i_im),
-                phase_deg: lead,
-                admittance_re_s: y_re,
-                admittance_im_s: y_im,
-                active_power_w: s_re,
-                reactive_power_var: s_im,
-            }
-        };
-        let current_a = phasor(ia0, ia1, 0.0, -va);
-        let current_b = phasor(ib0, ib1, vb * dphi.cos(), vb * dphi.sin());
-
-        let quad = |a: &DMatrix<f64>, v: &[f64]| -> f64 {
-            let mut s = 0.0;
-            for (i, vi) in v.iter().enumerate() {
-                for (j, vj) in v.iter().enumerate() {
-                    s += vi * a[(i, j)] * vj;
-                }
-            }
-            s
-        };
-        let stator_damping = quad(&m.stator_matrices.damping, &self.qsd) / frac;
-        let rotor_damping = quad(&m.rotor_matrices.damping, &self.qrd) / frac;
-        let (fc, sm) = if lifted {
-            (0.0, Default::default())
-        } else {
-            (self.sol.rotor_rigid_force(), *self.sol.summary())
-        };
-        let sm: crate::contact::ContactSummary = sm;
-        let output = fc * c_dot / frac;
-        let active = current_a.active_power_w + current_b.active_power_w;
-        let losses = stator_damping
-            + rotor_damping
-            + (sm.slip_loss_w + sm.viscous_loss_zone_w + sm.viscous_loss_free_w) / frac;
-        let amp = |q: &[f64], basis: &FourierBasis| -> Vec<HarmonicAmplitude> {
-            let mut v = vec![HarmonicAmplitude {
-                harmonic: 0,
-                amplitude_m: q[0].abs(),
-            }];
-            let mut j = n;
-            while j <= basis.harmonics {
-                v.push(HarmonicAmplitude {
-                    harmonic: j,
-                    amplitude_m: q[FourierBasis::cos_index(j)].hypot(q[FourierBasis::sin_index(j)]),
-                });
-                j += n;
-            }
-            v
-        };
-        let z = (self.qs[ci], self.qs[si]);
-        let fz = (
-            pz.forcing_a[ci] * fr.va0 + pz.forcing_b[ci] * fr.vb0,
-            pz.forcing_a[si] * fr.va0 + pz.forcing_b[si] * fr.vb0,
-        );
-        let lag = (fr.direction * (z.1.atan2(z.0) - fz.1.atan2(fz.0))).to_degrees();
-        let lag = (lag + 180.0).rem_euclid(360.0) - 180.0;
-        let torque_nm = -fc * self.torque_per_model_force_m;
-        let report = SteadyReport {
-            frequency_hz: op.frequency_hz,
-            speed_rpm: -c_dot * 60.0 / (2.0 * PI * m.geometry.contact_radius_m),
-            torque_nm,
-            wave_speed_m_s: fr.wave_speed,
-            operating_amplitude_m: z.0.hypot(z.1),
-            operating_phase_deg: lag,
-            stator_harmonics: amp(&self.qs, &m.stator_basis),
-            rotor_harmonics: amp(&self.qr, &m.rotor_basis),
-            rotor_axial_position_m: m.static_state.rotor_q[0] + self.qr[0],
-            rotor_axial_deviation_m: self.qr[0],
-            current_a,
-            current_b,
-            active_power_w: active,
-            reactive_power_var: current_a.reactive_power_var + current_b.reactive_power_var,
-            output_power_w: output,
-            efficiency: if active != 0.0 { output / active } else { 0.0 },
-            stator_damping_loss_w: stator_damping,
-            rotor_damping_loss_w: rotor_damping,
-            slip_loss_w: sm.slip_loss_w / frac,
-            layer_viscous_zone_loss_w: sm.viscous_loss_zone_w / frac,
-            layer_viscous_free_loss_w: sm.viscous_loss_free_w / frac,
-            power_balance_residual_w: active - output - losses,
-            normal_force_n: sm.normal_resultant_n / frac,
-            contact_fraction: sm.contact_fraction,
-            stick_fraction: sm.stick_fraction,
-            braking_stress_share: if lifted {
-                0.0
-            } else {
-                // The rotor is driven against the wave's travel.
-                braking_stress_share(&self.sol, -fr.direction)
-            },
-            zones: if lifted {
-                Vec::new()
-            } else {
-                zone_reports(&self.sol)
-            },
-            newton_iterations: iterations,
-            contact_evaluations: self.evaluations,
-            residual,
-        };
-        Ok(SteadyState {
-            point: *op,
-            wave_direction: fr.direction,
-            wave_speed_m_s: fr.wave_speed,
-            stator_q_m: self.qs.clone(),
-            stator_qdot_m_s: self.qsd.clone(),
-            rotor_q_m: self.qr.clone(),
-            rotor_qdot_m_s: self.qrd.clone(),
-            rotor_speed_m_s: c_dot,
-            unknowns: x.to_vec(),
-            report,
-        })
-    }
-
     /// Residual of every equation at `state` (recomputed with a cold contact
     /// solve) and its scale (the sum of the magnitudes of its terms), in
     /// unknown order (stationary stator coordinates, rotor coordinates, rigid rotor).
@@ -1414,29 +1254,5 @@ fn rate_into(basis: &FourierBasis, q: &[f64], wave_speed_m_s: f64, out: &mut [f6
         let (a, b) = (q[2 * j - 1], q[2 * j]);
         out[2 * j - 1] = -wave_speed_m_s * kj * b;
         out[2 * j] = wave_speed_m_s * kj * a;
-    }
-}
-
-/// Samples per period for [`SteadyReport::braking_stress_share`]: about 20
-/// per layer point of the three-wave model at 64 per wavelength, so a sign
-/// change is placed to a twentieth of one; 2.3 ms per report, 7 % of a
-/// 60-point characteristic (`usm steady --bench`).
-const BRAKING_SAMPLES: usize = 4096;
-
-/// `int max(0, -d tau) dx / int |tau| dx` over one period (midpoint rule),
-/// `d` the driving direction of the stress on the rotor along `+x`.
-fn braking_stress_share(sol: &ContactSolution, driving_direction: f64) -> f64 {
-    let l = sol.length_m();
-    let (mut braking, mut total) = (0.0, 0.0);
-    for k in 0..BRAKING_SAMPLES {
-        let x = (k as f64 + 0.5) * l / BRAKING_SAMPLES as f64;
-        let tau = sol.stresses_at(x).shear_stress_pa;
-        total += tau.abs();
-        braking += (-driving_direction * tau).max(0.0);
-    }
-    if total > 0.0 {
-        braking / total
-    } else {
-        0.0
     }
 }

@@ -412,82 +412,146 @@ pub enum StabilityError {
     Input(String),
 }
 
-/// Floquet multipliers of the transient motor about the steady state.
-pub fn analyze(
-    model: &Model,
-    state: &SteadyState,
-    options: &StabilityOptions,
-) -> Result<StabilityReport, StabilityError> {
-    let started = std::time::Instant::now();
-    let friction =
-        transient_friction(&model.scenario).map_err(|e| StabilityError::Input(e.to_string()))?;
-    if matches!(friction, TransientFriction::CoulombSwitched { .. }) {
-        return Err(StabilityError::Input(
-            "friction.law = coulomb: the switched law has no derivative at its stick/slip switches; use law = \"smoothed\" for the stability of its steady states".into(),
-        ));
-    }
-    if options.shifts == 0 || options.steps_per_shift == 0 {
-        return Err(StabilityError::Input(format!(
-            "shifts = {}, steps_per_shift = {}: both must be at least 1",
-            options.shifts, options.steps_per_shift
-        )));
-    }
-    let op = &state.point;
-    let points = options
-        .layer_points
-        .unwrap_or(crate::sim::RunOptions::from_model(model).layer_points);
-    let excitation = Excitation {
-        frequency_hz: Signal::constant(op.frequency_hz),
-        voltage_a_v: Signal::constant(op.voltage_a_v),
-        voltage_b_v: Signal::constant(op.voltage_b_v),
-        phase_deg: Signal::constant(op.phase_deg),
-        start_phase_rad: 0.0,
-        waveform: DriveWaveform::Sine,
-    };
-    let load = match op.load {
-        super::SteadyLoad::Speed { speed_rpm } => Load::Speed(Signal::constant(speed_rpm)),
-        super::SteadyLoad::Torque { torque_nm } => Load::Torque(Signal::constant(torque_nm)),
-    };
-    let layout =
-        MotorSystem::with_friction(model, excitation.clone(), load.clone(), points, friction)
-            .map_err(|e| StabilityError::Input(e.to_string()))?
-            .layout;
-    let n = layout.dim() - crate::sim::system::ENERGY_NAMES.len();
-    let spacing_m = model.geometry.model_length_m / points as f64;
-    let drift = state.wave_speed_m_s - state.rotor_speed_m_s;
-    if drift.abs() < 1e-9 * state.wave_speed_m_s.abs() {
-        return Err(StabilityError::Input(format!(
-            "rotor speed {} m/s equals the wave speed: the points do not drift through the zones",
-            state.rotor_speed_m_s
-        )));
-    }
-    let shift_time = spacing_m / drift.abs();
-    let omega = 2.0 * PI * op.frequency_hz;
-    // One map per thread: each is a pure function of its input state (the
-    // system's workspace is scratch), so a column does not depend on which
-    // map computes it.
-    let build_map = || -> FloquetMap<'_> {
-        let mut system =
+/// What every map is built from: the operating point's drive and load, the
+/// layer's points and the speeds of the wave frame.
+struct MapSpec<'m> {
+    model: &'m Model,
+    excitation: Excitation,
+    load: Load,
+    friction: TransientFriction,
+    preload_n: f64,
+    points: usize,
+    layout: Layout,
+    scheme: crate::integrate::Method,
+    /// Floquet state dimension (the transient's without accumulators).
+    n: usize,
+    /// Point spacing (m) and the time the points take to drift by one (s).
+    spacing_m: f64,
+    shift_time_s: f64,
+    /// `v_w - c_dot` (m/s): the points' drift through the zones.
+    drift_m_s: f64,
+    /// Drive angular frequency (rad/s).
+    omega: f64,
+    direction: f64,
+    n_op: usize,
+    rotor_speed_m_s: f64,
+}
+
+impl<'m> MapSpec<'m> {
+    /// Checks the friction law and the options, and lays out the state.
+    fn new(
+        model: &'m Model,
+        state: &SteadyState,
+        options: &StabilityOptions,
+    ) -> Result<Self, StabilityError> {
+        let friction = transient_friction(&model.scenario)
+            .map_err(|e| StabilityError::Input(e.to_string()))?;
+        if matches!(friction, TransientFriction::CoulombSwitched { .. }) {
+            return Err(StabilityError::Input(
+                "friction.law = coulomb: the switched law has no derivative at its stick/slip switches; use law = \"smoothed\" for the stability of its steady states".into(),
+            ));
+        }
+        if options.shifts == 0 || options.steps_per_shift == 0 {
+            return Err(StabilityError::Input(format!(
+                "shifts = {}, steps_per_shift = {}: both must be at least 1",
+                options.shifts, options.steps_per_shift
+            )));
+        }
+        let op = &state.point;
+        let points = options
+            .layer_points
+            .unwrap_or(crate::sim::RunOptions::from_model(model).layer_points);
+        let excitation = Excitation {
+            frequency_hz: Signal::constant(op.frequency_hz),
+            voltage_a_v: Signal::constant(op.voltage_a_v),
+            voltage_b_v: Signal::constant(op.voltage_b_v),
+            phase_deg: Signal::constant(op.phase_deg),
+            start_phase_rad: 0.0,
+            waveform: DriveWaveform::Sine,
+        };
+        let load = match op.load {
+            super::SteadyLoad::Speed { speed_rpm } => Load::Speed(Signal::constant(speed_rpm)),
+            super::SteadyLoad::Torque { torque_nm } => Load::Torque(Signal::constant(torque_nm)),
+        };
+        let layout =
             MotorSystem::with_friction(model, excitation.clone(), load.clone(), points, friction)
-                .expect("built once above");
-        system.preload_n = Signal::constant(op.preload_n);
-        FloquetMap {
-            system,
+                .map_err(|e| StabilityError::Input(e.to_string()))?
+                .layout;
+        let n = layout.dim() - crate::sim::system::ENERGY_NAMES.len();
+        let spacing_m = model.geometry.model_length_m / points as f64;
+        let drift = state.wave_speed_m_s - state.rotor_speed_m_s;
+        if drift.abs() < 1e-9 * state.wave_speed_m_s.abs() {
+            return Err(StabilityError::Input(format!(
+                "rotor speed {} m/s equals the wave speed: the points do not drift through the zones",
+                state.rotor_speed_m_s
+            )));
+        }
+        Ok(Self {
+            model,
+            excitation,
+            load,
+            friction,
+            preload_n: op.preload_n,
+            points,
             layout,
-            stepper: FixedStepper::with_method(layout.dim(), options.scheme),
+            scheme: options.scheme,
             n,
-            full: vec![0.0; layout.dim()],
-            omega,
+            spacing_m,
+            shift_time_s: spacing_m / drift.abs(),
+            drift_m_s: drift,
+            omega: 2.0 * PI * op.frequency_hz,
             direction: state.wave_direction,
             n_op: model.geometry.n_waves,
             rotor_speed_m_s: state.rotor_speed_m_s,
-            drift_sign: if drift > 0.0 { 1 } else { -1 },
-        }
-    };
-    let mut map = build_map();
+        })
+    }
 
-    // The linearization point.
-    let mut z = vec![0.0; n];
+    /// One map per thread: each is a pure function of its input state (the
+    /// system's workspace is scratch), so a column does not depend on which
+    /// map computes it.
+    fn build(&self) -> FloquetMap<'m> {
+        let mut system = MotorSystem::with_friction(
+            self.model,
+            self.excitation.clone(),
+            self.load.clone(),
+            self.points,
+            self.friction,
+        )
+        .expect("built once above");
+        system.preload_n = Signal::constant(self.preload_n);
+        FloquetMap {
+            system,
+            layout: self.layout,
+            stepper: FixedStepper::with_method(self.layout.dim(), self.scheme),
+            n: self.n,
+            full: vec![0.0; self.layout.dim()],
+            omega: self.omega,
+            direction: self.direction,
+            n_op: self.n_op,
+            rotor_speed_m_s: self.rotor_speed_m_s,
+            drift_sign: if self.drift_m_s > 0.0 { 1 } else { -1 },
+        }
+    }
+}
+
+/// One map: its point shifts, its fixed steps and its time (s).
+#[derive(Debug, Clone, Copy)]
+struct MapSchedule {
+    shifts: usize,
+    steps: usize,
+    time_s: f64,
+}
+
+/// The steady fields at lab time 0 with the points' shear settled along the
+/// steady motion: the state the map is linearised about.
+fn linearization_point(
+    map: &mut FloquetMap,
+    spec: &MapSpec,
+    state: &SteadyState,
+    options: &StabilityOptions,
+) -> Vec<f64> {
+    let layout = spec.layout;
+    let mut z = vec![0.0; spec.n];
     z[layout.qs()].copy_from_slice(&state.stator_q_m);
     z[layout.vs()].copy_from_slice(&state.stator_qdot_m_s);
     z[layout.qr()].copy_from_slice(&state.rotor_q_m);
@@ -495,50 +559,105 @@ pub fn analyze(
     z[layout.cd()] = state.rotor_speed_m_s;
     let settle = options
         .settle_shifts
-        .unwrap_or(3 * points / (2 * model.geometry.n_waves));
-    map.settle_points(&mut z, settle, shift_time, options.steps_per_shift);
-    let amplitude = state.report.operating_amplitude_m;
-    let scale = scales(&layout, &z, amplitude, omega, spacing_m, drift);
+        .unwrap_or(3 * spec.points / (2 * spec.model.geometry.n_waves));
+    map.settle_points(&mut z, settle, spec.shift_time_s, options.steps_per_shift);
+    z
+}
 
-    let shifts = options.shifts;
-    let steps = shifts * options.steps_per_shift;
-    let time = shifts as f64 * shift_time;
-    let mut pz = z.clone();
-    // Which points the map's own trajectory brings into contact: the others
-    // are free throughout, and a perturbation of a free point's shear only
-    // decays (it meets no pressure, moves no structure), so its column is
-    // known without integrating it (see the free points below).
+/// `|P(z) - z|` (scaled, largest component), and which points the map's own
+/// trajectory brings into contact.
+struct OrbitCheck {
+    residual: f64,
+    touched: Vec<bool>,
+}
+
+fn orbit_check(
+    map: &mut FloquetMap,
+    z: &[f64],
+    scale: &[f64],
+    schedule: MapSchedule,
+    points: usize,
+) -> OrbitCheck {
+    let mut pz = z.to_vec();
+    // The points the trajectory never brings into contact are free
+    // throughout, and a perturbation of a free point's shear only decays (it
+    // meets no pressure, moves no structure), so its column is known without
+    // integrating it (see the free points in `motor_block`).
     let mut touched = vec![false; points];
-    map.apply_tracking_contact(&mut pz, shifts, time, steps, &mut touched);
-    let orbit_residual = pz
+    map.apply_tracking_contact(
+        &mut pz,
+        schedule.shifts,
+        schedule.time_s,
+        schedule.steps,
+        &mut touched,
+    );
+    let residual = pz
         .iter()
-        .zip(&z)
-        .zip(&scale)
+        .zip(z)
+        .zip(scale)
         .map(|((a, b), s)| ((a - b) / s).abs())
         .fold(0.0, f64::max);
+    OrbitCheck { residual, touched }
+}
 
-    // The scaled derivative by central differences, one column per state
-    // component, in parallel.
-    let shear = layout.shear();
-    let eps = options.relative_perturbation;
-    let is_free = |col: usize| shear.contains(&col) && !touched[col - shear.start];
-    let first_free = (0..n).find(|&col| is_free(col));
+/// The layer points' shear components and which points are free over the
+/// whole map.
+struct FreePoints<'a> {
+    shear: std::ops::Range<usize>,
+    touched: &'a [bool],
+}
+
+impl FreePoints<'_> {
+    fn is_free(&self, col: usize) -> bool {
+        self.shear.contains(&col) && !self.touched[col - self.shear.start]
+    }
+
+    /// The first free point's column, the one computed for all of them.
+    fn first(&self, n: usize) -> Option<usize> {
+        (0..n).find(|&col| self.is_free(col))
+    }
+}
+
+/// The map's scaled derivative (columns of free points but the first left
+/// zero) and the right-hand side evaluations its columns took.
+struct MapDerivative {
+    jac: DMatrix<f64>,
+    column_evaluations: u64,
+}
+
+/// The scaled derivative by central differences, one column per state
+/// component, in parallel.
+fn map_derivative(
+    spec: &MapSpec,
+    z: &[f64],
+    scale: &[f64],
+    free: &FreePoints,
+    schedule: MapSchedule,
+    eps: f64,
+) -> MapDerivative {
+    let n = spec.n;
+    let MapSchedule {
+        shifts,
+        steps,
+        time_s: time,
+    } = schedule;
+    let first_free = free.first(n);
     let computed: Vec<usize> = (0..n)
-        .filter(|&col| !is_free(col) || Some(col) == first_free)
+        .filter(|&col| !free.is_free(col) || Some(col) == first_free)
         .collect();
     let columns: Vec<(usize, Vec<f64>, u64)> = {
         use rayon::prelude::*;
         computed
             .par_iter()
             .map_init(
-                || (build_map(), vec![0.0; n], vec![0.0; n]),
+                || (spec.build(), vec![0.0; n], vec![0.0; n]),
                 |(m, plus, minus), &col| {
                     let before = m.stepper.rhs_evaluations;
                     let h = eps * scale[col];
-                    plus.copy_from_slice(&z);
+                    plus.copy_from_slice(z);
                     plus[col] += h;
                     m.apply(plus, shifts, time, steps);
-                    minus.copy_from_slice(&z);
+                    minus.copy_from_slice(z);
                     minus[col] -= h;
                     m.apply(minus, shifts, time, steps);
                     let column = (0..n)
@@ -555,36 +674,62 @@ pub fn analyze(
         jac.column_mut(*col).copy_from_slice(column);
         column_evaluations += evaluations;
     }
+    MapDerivative {
+        jac,
+        column_evaluations,
+    }
+}
 
-    // The orbit's tangent (scaled): the map's start moved by a small time.
-    let tau = time / steps as f64;
-    let mut moved = z.clone();
+/// The orbit's tangent (scaled): the map's start moved by a small time.
+fn orbit_tangent(
+    map: &mut FloquetMap,
+    z: &[f64],
+    scale: &[f64],
+    schedule: MapSchedule,
+    drift_m_s: f64,
+) -> Vec<f64> {
+    let tau = schedule.time_s / schedule.steps as f64;
+    let mut moved = z.to_vec();
     map.apply(&mut moved, 0, tau, 1);
     // Without renumbering, the lattice moved by drift * tau against the
     // pattern; the rotor position carries that offset.
-    moved[layout.c()] -= drift * tau;
-    let tangent: Vec<f64> = moved
+    moved[map.layout.c()] -= drift_m_s * tau;
+    moved
         .iter()
-        .zip(&z)
-        .zip(&scale)
+        .zip(z)
+        .zip(scale)
         .map(|((a, b), s)| (a - b) / s)
-        .collect();
+        .collect()
+}
 
-    // Points free over the whole map are decoupled: a perturbation of one
-    // only decays (`u' = -u / theta`) into its renumbered slot and acts on
-    // nothing, and it reaches the next zone ~50 theta later, damped by
-    // e^-50. Their columns are dropped (what remains is the motor's block;
-    // the dropped chain would be a nearly nilpotent cycle, the worst case
-    // for the QR iteration).
+/// The motor's block of the derivative: the components kept in the
+/// eigenproblem, and the multipliers of the decoupled free points.
+struct MotorBlock {
+    /// Full state dimension.
+    n: usize,
+    active: Vec<usize>,
+    jac_a: DMatrix<f64>,
+    free_multipliers: Vec<f64>,
+}
+
+/// Points free over the whole map are decoupled: a perturbation of one
+/// only decays (`u' = -u / theta`) into its renumbered slot and acts on
+/// nothing, and it reaches the next zone ~50 theta later, damped by
+/// e^-50. Their columns are dropped (what remains is the motor's block;
+/// the dropped chain would be a nearly nilpotent cycle, the worst case
+/// for the QR iteration).
+fn motor_block(jac: &DMatrix<f64>, free: &FreePoints) -> MotorBlock {
+    let n = jac.ncols();
+    let shear = &free.shear;
     let mut active: Vec<usize> = Vec::with_capacity(n);
     let mut free_multipliers = Vec::new();
-    let first_free_decay = first_free.map(|col| jac.column(col).norm());
+    let first_free_decay = free.first(n).map(|col| jac.column(col).norm());
     for col in 0..n {
         if !shear.contains(&col) {
             active.push(col);
             continue;
         }
-        if is_free(col) {
+        if free.is_free(col) {
             free_multipliers.push(first_free_decay.expect("computed"));
             continue;
         }
@@ -601,33 +746,47 @@ pub fn analyze(
             active.push(col);
         }
     }
-    let na = active.len();
     let jac_a = jac.select_rows(&active).select_columns(&active);
-    let schur = nalgebra::linalg::Schur::try_new(jac_a.clone(), f64::EPSILON, 1000 * na)
-        .ok_or_else(|| {
+    MotorBlock {
+        n,
+        active,
+        jac_a,
+        free_multipliers,
+    }
+}
+
+/// The motor block's multipliers: all of them, and one of each conjugate
+/// pair, largest modulus first.
+struct Multipliers {
+    all: DVector<Complex<f64>>,
+    candidates: Vec<Complex<f64>>,
+}
+
+impl MotorBlock {
+    fn multipliers(&self) -> Result<Multipliers, StabilityError> {
+        let na = self.active.len();
+        let schur = nalgebra::linalg::Schur::try_new(self.jac_a.clone(), f64::EPSILON, 1000 * na)
+            .ok_or_else(|| {
             StabilityError::Input(format!(
                 "the real Schur form of the {na} x {na} map derivative did not converge"
             ))
         })?;
-    let eigenvalues = schur.complex_eigenvalues();
-    let mut candidates: Vec<Complex<f64>> = eigenvalues
-        .iter()
-        .copied()
-        .filter(|m| m.im >= 0.0)
-        .collect();
-    candidates.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
+        let all = schur.complex_eigenvalues();
+        let mut candidates: Vec<Complex<f64>> =
+            all.iter().copied().filter(|m| m.im >= 0.0).collect();
+        candidates.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
+        Ok(Multipliers { all, candidates })
+    }
 
-    let lu_of = |mu: Complex<f64>| {
+    /// Inverse iteration in the active block, returned on the full state.
+    fn eigenvector(&self, mu: Complex<f64>) -> DVector<Complex<f64>> {
+        let na = self.active.len();
         let shift = mu + Complex::new(1e-10 * mu.norm().max(1e-300), 0.0);
-        let mut a = jac_a.map(|v| Complex::new(v, 0.0));
+        let mut a = self.jac_a.map(|v| Complex::new(v, 0.0));
         for i in 0..na {
             a[(i, i)] -= shift;
         }
-        a.lu()
-    };
-    // Inverse iteration in the active block, returned on the full state.
-    let eigenvector = |mu: Complex<f64>| -> DVector<Complex<f64>> {
-        let lu = lu_of(mu);
+        let lu = a.lu();
         let mut x = DVector::from_fn(na, |i, _| Complex::new(1.0 + (i % 7) as f64 * 0.1, 0.0));
         for _ in 0..3 {
             if let Some(y) = lu.solve(&x) {
@@ -635,68 +794,89 @@ pub fn analyze(
                 x = y / Complex::new(norm.max(1e-300), 0.0);
             }
         }
-        let mut full = DVector::from_element(n, Complex::new(0.0, 0.0));
-        for (k, &i) in active.iter().enumerate() {
+        let mut full = DVector::from_element(self.n, Complex::new(0.0, 0.0));
+        for (k, &i) in self.active.iter().enumerate() {
             full[i] = x[k];
         }
         full
-    };
+    }
+}
 
-    // The neutral mode (the motion along the orbit, multiplier 1 exactly).
-    // Alignment with the tangent alone does not identify it: on a saddle
-    // branch a real growing multiplier of ~1.001 sits in the same window and
-    // its eigenvector can line up as well. So: among the real multipliers near
-    // 1 whose eigenvector aligns at least half as well as the best, the one
-    // closest to 1; multipliers within NEUTRAL_TIE of 1 count as 1 and are
-    // ordered by alignment (under a prescribed speed the rotor angle's
-    // neutral is also 1, and purely rigid: it is told apart below).
-    // (On the motor's block: the free points' part is not in the eigenvectors.)
-    let tangent_norm = active
+/// The real multipliers near 1 the orbit's neutral mode (the motion along
+/// the orbit, multiplier 1 exactly) is chosen from, with their eigenvectors'
+/// alignment with the tangent. Alignment alone does not identify it: on a
+/// saddle branch a real growing multiplier of ~1.001 sits in the same window
+/// and its eigenvector can line up as well ([`select_neutral`] chooses).
+/// (On the motor's block: the free points' part is not in the eigenvectors.)
+fn neutral_candidates(
+    block: &MotorBlock,
+    candidates: &[Complex<f64>],
+    tangent: &[f64],
+) -> Vec<NeutralCandidate> {
+    let tangent_norm = block
+        .active
         .iter()
         .map(|&i| tangent[i] * tangent[i])
         .sum::<f64>()
         .sqrt();
-    let near_one: Vec<NeutralCandidate> = candidates
+    candidates
         .iter()
         .enumerate()
         .filter(|(_, mu)| (*mu - Complex::new(1.0, 0.0)).norm() <= 0.05 && mu.im.abs() <= 1e-6)
         .map(|(index, mu)| {
-            let x = eigenvector(*mu);
-            let dot: Complex<f64> = x.iter().zip(&tangent).map(|(a, &b)| a * b).sum();
+            let x = block.eigenvector(*mu);
+            let dot: Complex<f64> = x.iter().zip(tangent).map(|(a, &b)| a * b).sum();
             NeutralCandidate {
                 index,
                 distance_from_one: (mu.re - 1.0).abs(),
                 alignment: dot.norm() / (x.norm() * tangent_norm).max(1e-300),
             }
         })
-        .collect();
-    let neutral = select_neutral(&near_one).map(|c| (c.index, c.alignment));
+        .collect()
+}
 
+/// The modes other than the neutrals: the reported ones, those living in
+/// the layer alone, and the largest growth rate of the others (1/s).
+struct ModeClasses {
+    modes: Vec<FloquetMode>,
+    layer_only: Vec<FloquetMode>,
+    largest_growth_rate_per_s: f64,
+}
+
+fn classify_modes(
+    spec: &MapSpec,
+    block: &MotorBlock,
+    candidates: &[Complex<f64>],
+    neutral_index: Option<usize>,
+    scale: &[f64],
+    time: f64,
+    reported_modes: usize,
+) -> ModeClasses {
     let mut modes = Vec::new();
     let mut layer_only: Vec<FloquetMode> = Vec::new();
     let mut largest = f64::NEG_INFINITY;
     for (idx, mu) in candidates.iter().enumerate() {
-        if Some(idx) == neutral.map(|(i, _)| i) {
+        if Some(idx) == neutral_index {
             continue;
         }
         let growth = mu.norm().ln() / time;
         // The eigenvector is needed to report a mode, or to tell whether a
         // growing one moves the structure at all.
-        if growth <= 0.0 && modes.len() >= options.reported_modes {
+        if growth <= 0.0 && modes.len() >= reported_modes {
             largest = largest.max(growth);
             continue;
         }
-        let x = eigenvector(*mu);
+        let x = block.eigenvector(*mu);
         let mode = describe_mode(
-            &layout,
+            &spec.layout,
             *mu,
             growth,
             time,
             &x,
-            &scale,
-            omega,
-            state.wave_direction,
-            model.geometry.n_waves,
+            scale,
+            spec.omega,
+            spec.direction,
+            spec.n_op,
         );
         // Under a prescribed speed the rotor's angle is a second neutral
         // coordinate: shifting it moves nothing (the bodies are uniform), so its
@@ -717,22 +897,90 @@ pub fn analyze(
             continue;
         }
         largest = largest.max(growth);
-        if modes.len() < options.reported_modes {
+        if modes.len() < reported_modes {
             modes.push(mode);
         }
     }
+    ModeClasses {
+        modes,
+        layer_only,
+        largest_growth_rate_per_s: largest,
+    }
+}
+
+/// Floquet multipliers of the transient motor about the steady state:
+/// the map's setup, the linearization point and its orbit residual, the
+/// derivative, the orbit's tangent, the motor's block and its multipliers,
+/// the neutral mode, the classified modes.
+pub fn analyze(
+    model: &Model,
+    state: &SteadyState,
+    options: &StabilityOptions,
+) -> Result<StabilityReport, StabilityError> {
+    let started = std::time::Instant::now();
+    let spec = MapSpec::new(model, state, options)?;
+    let mut map = spec.build();
+    let z = linearization_point(&mut map, &spec, state, options);
+    let amplitude = state.report.operating_amplitude_m;
+    let scale = scales(
+        &spec.layout,
+        &z,
+        amplitude,
+        spec.omega,
+        spec.spacing_m,
+        spec.drift_m_s,
+    );
+    let shifts = options.shifts;
+    let schedule = MapSchedule {
+        shifts,
+        steps: shifts * options.steps_per_shift,
+        time_s: shifts as f64 * spec.shift_time_s,
+    };
+    let orbit = orbit_check(&mut map, &z, &scale, schedule, spec.points);
+    let free = FreePoints {
+        shear: spec.layout.shear(),
+        touched: &orbit.touched,
+    };
+    let derivative = map_derivative(
+        &spec,
+        &z,
+        &scale,
+        &free,
+        schedule,
+        options.relative_perturbation,
+    );
+    let tangent = orbit_tangent(&mut map, &z, &scale, schedule, spec.drift_m_s);
+    let block = motor_block(&derivative.jac, &free);
+    let multipliers = block.multipliers()?;
+    let candidates = &multipliers.candidates;
+    // Among the real multipliers near 1, the orbit's neutral; under a
+    // prescribed speed the rotor angle's neutral is also 1, and purely rigid:
+    // it is told apart in `classify_modes`.
+    let near_one = neutral_candidates(&block, candidates, &tangent);
+    let neutral = select_neutral(&near_one).map(|c| (c.index, c.alignment));
+    let classes = classify_modes(
+        &spec,
+        &block,
+        candidates,
+        neutral.map(|(i, _)| i),
+        &scale,
+        schedule.time_s,
+        options.reported_modes,
+    );
     let (neutral_multiplier, neutral_alignment) = match neutral {
         Some((i, a)) => (candidates[i].re, a),
         None => (f64::NAN, 0.0),
     };
+    let largest = classes.largest_growth_rate_per_s;
+    let free_multipliers = &block.free_multipliers;
     Ok(StabilityReport {
         stable: largest < 0.0,
-        reliable: orbit_residual < ORBIT_RESIDUAL_LIMIT,
-        layer_points: points,
+        reliable: orbit.residual < ORBIT_RESIDUAL_LIMIT,
+        layer_points: spec.points,
         shifts,
-        map_time_s: time,
-        state_dimension: na,
-        orbit_residual,
+        map_time_s: schedule.time_s,
+        state_dimension: block.active.len(),
+        orbit_residual: orbit.residual,
         neutral_multiplier,
         neutral_alignment,
         neutral_candidates: near_one
@@ -743,17 +991,17 @@ pub fn analyze(
             })
             .collect(),
         largest_growth_rate_per_s: largest,
-        modes,
-        layer_only_modes: layer_only,
-        multipliers: eigenvalues.iter().map(|m| (m.re, m.im)).collect(),
+        modes: classes.modes,
+        layer_only_modes: classes.layer_only,
+        multipliers: multipliers.all.iter().map(|m| (m.re, m.im)).collect(),
         free_points: free_multipliers.len(),
         free_point_multiplier: if free_multipliers.is_empty() {
             f64::NAN
         } else {
             free_multipliers.iter().sum::<f64>() / free_multipliers.len() as f64
         },
-        steps_per_map: steps,
-        rhs_evaluations: map.stepper.rhs_evaluations + column_evaluations,
+        steps_per_map: schedule.steps,
+        rhs_evaluations: map.stepper.rhs_evaluations + derivative.column_evaluations,
         wall_s: started.elapsed().as_secs_f64(),
     })
 }

@@ -26,7 +26,7 @@ use std::time::Instant;
 use usm::integrate::{Integrator, Method, OdeSystem, Settings, Tolerance};
 use usm::model::Model;
 use usm::scenario::Scenario;
-use usm::sim::system::drive_from_scenario;
+use usm::sim::system::{drive_from_scenario, Layout};
 use usm::sim::{integrator_settings, MotorSystem, RunOptions};
 
 /// An explicit MRI-GARK method: stage abscissae `c` (the last is 1, the
@@ -167,6 +167,73 @@ impl OdeSystem for StageShear<'_, '_> {
     }
 }
 
+/// A probe setting from the environment (see the header), or its default.
+fn env_f64(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The stage solves of one slow method: the partition, the inner
+/// integrator and its buffers, reused from stage to stage.
+struct StageSolver<'a> {
+    slow: &'a [usize],
+    shear: std::ops::Range<usize>,
+    method: &'a Coupling,
+    inner: Integrator,
+    /// The state at the end of the last stage solved.
+    buffer: Vec<f64>,
+    dydt: Vec<f64>,
+    u_end: Vec<f64>,
+}
+
+impl StageSolver<'_> {
+    /// Integrates the points' shear over `[t0, t0 + length_s]` along row
+    /// `row`'s path from `start` and leaves the stage's end in `buffer`.
+    /// Returns the inner trial steps.
+    #[allow(clippy::too_many_arguments)]
+    fn solve(
+        &mut self,
+        system: &mut MotorSystem,
+        start: &[f64],
+        slopes: &[Vec<f64>],
+        row: usize,
+        t0: f64,
+        length_s: f64,
+        step_s: f64,
+    ) -> u64 {
+        self.buffer.copy_from_slice(start);
+        let mut stage = StageShear {
+            system,
+            slow: self.slow,
+            shear: self.shear.clone(),
+            y0: start,
+            slopes,
+            method: self.method,
+            row,
+            t0,
+            length_s,
+            step_s,
+            y: &mut self.buffer,
+            dydt: &mut self.dydt,
+        };
+        let stats = self
+            .inner
+            .integrate(
+                &mut stage,
+                t0,
+                &start[self.shear.clone()],
+                t0 + length_s,
+                &mut (),
+            )
+            .unwrap();
+        self.u_end.copy_from_slice(self.inner.state());
+        stage.fill(t0 + length_s, &self.u_end);
+        stats.accepted_steps + stats.rejected_steps
+    }
+}
+
 struct Outcome {
     y: Vec<f64>,
     accepted: u64,
@@ -198,21 +265,11 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
         .chain(shear.clone().filter(|_| with_shear))
         .collect();
     let period = 1.0 / model.scenario.excitation.frequency_hz;
-    // `USM_PROBE_HMAX=f` caps the slow step at `f` of the sample spacing.
-    let h_fraction: f64 = std::env::var("USM_PROBE_HMAX")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1.0);
-    let h_max = h_fraction * period / options.samples_per_period as f64;
+    let h_max = env_f64("USM_PROBE_HMAX", 1.0) * period / options.samples_per_period as f64;
     let mut inner_settings = Settings::new(Method::Dopri5);
-    // The inner tolerance relative to the slow one (`USM_PROBE_INNER`, default 0.1).
-    let inner_factor: f64 = std::env::var("USM_PROBE_INNER")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.1);
-    inner_settings.rtol = Tolerance::Scalar(inner_factor * options.rtol);
+    inner_settings.rtol = Tolerance::Scalar(env_f64("USM_PROBE_INNER", 0.1) * options.rtol);
     inner_settings.atol = Tolerance::Scalar(atol[shear.start]);
-    let mut inner = Integrator::new(inner_settings);
+    let inner = Integrator::new(inner_settings);
 
     let wall = Instant::now();
     let mut y = system.initial_state();
@@ -223,9 +280,15 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
     let mut stage_y = vec![vec![0.0; layout.dim()]; s - 1];
     let (mut y_new, mut y_embedded) = (vec![0.0; layout.dim()], vec![0.0; layout.dim()]);
     let mut dydt = vec![0.0; layout.dim()];
-    // Buffers of the stage solves, reused.
-    let (mut stage_buffer, mut inner_dydt) = (vec![0.0; layout.dim()], vec![0.0; layout.dim()]);
-    let mut u_end = vec![0.0; shear.len()];
+    let mut stages = StageSolver {
+        slow: &slow,
+        shear: shear.clone(),
+        method,
+        inner,
+        buffer: vec![0.0; layout.dim()],
+        dydt: vec![0.0; layout.dim()],
+        u_end: vec![0.0; shear.len()],
+    };
     let mut dominance = vec![0u64; layout.dim()];
     while t < t_end {
         h = h.min(t_end - t).min(h_max);
@@ -237,37 +300,11 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
         for i in 1..s {
             let (t0, length_s) = (t + c[i - 1] * h, (c[i] - c[i - 1]) * h);
             let (done, rest) = stage_y.split_at_mut(i);
-            let start = &done[i - 1];
-            stage_buffer.copy_from_slice(start);
-            let mut stage = StageShear {
-                system: &mut system,
-                slow: &slow,
-                shear: shear.clone(),
-                y0: start,
-                slopes: &slopes[..i],
-                method,
-                row: i,
-                t0,
-                length_s,
-                step_s: h,
-                y: &mut stage_buffer,
-                dydt: &mut inner_dydt,
-            };
-            let stats = inner
-                .integrate(
-                    &mut stage,
-                    t0,
-                    &start[shear.clone()],
-                    t0 + length_s,
-                    &mut (),
-                )
-                .unwrap();
-            inner_steps += stats.accepted_steps + stats.rejected_steps;
-            u_end.copy_from_slice(inner.state());
-            stage.fill(t0 + length_s, &u_end);
+            inner_steps +=
+                stages.solve(&mut system, &done[i - 1], &slopes[..i], i, t0, length_s, h);
             // The stage value: the next stage's start, or the step's end.
             let z = if i < s - 1 { &mut rest[0] } else { &mut y_new };
-            z.copy_from_slice(&stage_buffer);
+            z.copy_from_slice(&stages.buffer);
             if i < s - 1 {
                 system.evaluate(t0 + length_s, z, &mut dydt);
                 slopes[i].copy_from_slice(&dydt);
@@ -286,33 +323,8 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
         // embedding's path too, so the norm sees the coupling error.
         if with_shear {
             let (t0, length_s) = (t + c[s - 2] * h, (c[s - 1] - c[s - 2]) * h);
-            let start = &stage_y[s - 2];
-            stage_buffer.copy_from_slice(start);
-            let mut stage = StageShear {
-                system: &mut system,
-                slow: &slow,
-                shear: shear.clone(),
-                y0: start,
-                slopes: &slopes[..],
-                method,
-                row: s,
-                t0,
-                length_s,
-                step_s: h,
-                y: &mut stage_buffer,
-                dydt: &mut inner_dydt,
-            };
-            let stats = inner
-                .integrate(
-                    &mut stage,
-                    t0,
-                    &start[shear.clone()],
-                    t0 + length_s,
-                    &mut (),
-                )
-                .unwrap();
-            inner_steps += stats.accepted_steps + stats.rejected_steps;
-            y_embedded[shear.clone()].copy_from_slice(inner.state());
+            inner_steps += stages.solve(&mut system, &stage_y[s - 2], &slopes, s, t0, length_s, h);
+            y_embedded[shear.clone()].copy_from_slice(&stages.buffer[shear.clone()]);
         }
         let weighted = |k: usize| {
             let scale = atol[k] + rtol[k] * y[k].abs().max(y_new[k].abs());
@@ -337,7 +349,18 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
         }
         h *= factor;
     }
-    // Which components set the slow step: the five largest shares.
+    report_dominance(method.name, &layout, &dominance);
+    Outcome {
+        y,
+        accepted,
+        rejected,
+        inner_steps,
+        wall_s: wall.elapsed().as_secs_f64(),
+    }
+}
+
+/// Which components set the slow step: the five largest shares.
+fn report_dominance(method_name: &str, layout: &Layout, dominance: &[u64]) {
     let mut ranked: Vec<(usize, u64)> = dominance.iter().copied().enumerate().collect();
     ranked.sort_by_key(|r| std::cmp::Reverse(r.1));
     let total: u64 = dominance.iter().sum();
@@ -363,14 +386,7 @@ fn multirate(model: &Model, options: &RunOptions, t_end: f64, method: &Coupling)
         .filter(|r| r.1 > 0)
         .map(|&(k, n)| format!("{} {:.0} %", name(k), 100.0 * n as f64 / total as f64))
         .collect();
-    eprintln!("{}: slow step set by {}", method.name, shares.join(", "));
-    Outcome {
-        y,
-        accepted,
-        rejected,
-        inner_steps,
-        wall_s: wall.elapsed().as_secs_f64(),
-    }
+    eprintln!("{}: slow step set by {}", method_name, shares.join(", "));
 }
 
 fn single_rate(model: &Model, options: &RunOptions, t_end: f64, method: Method) -> Outcome {

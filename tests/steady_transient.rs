@@ -28,6 +28,52 @@ use usm::steady::{OperatingPoint, SteadyOptions, SteadySolver};
 const DURATION_S: f64 = 8e-3;
 const WINDOW_S: f64 = 0.5e-3;
 
+/// The steady state the transients settle to: 41 kHz, 400 V, 0.1 N m, swept down.
+fn steady_reference(model: &usm::model::Model) -> usm::steady::SteadyReport {
+    let mut solver = SteadySolver::new(model, SteadyOptions::default()).unwrap();
+    let op = OperatingPoint::from_scenario(&model.scenario);
+    solver.solve_swept_down(&op, 5e3).unwrap().report
+}
+
+/// Asserts a settled transient: the contact torque carries the load and
+/// the speed is steady.
+fn assert_settled(tr: &Report) {
+    assert!(
+        (tr.mean_torque_nm - 0.1).abs() < 1e-3,
+        "torque {}",
+        tr.mean_torque_nm
+    );
+    assert!(tr.speed_std_rpm < 0.01 * tr.mean_speed_rpm.abs());
+}
+
+/// The transient's window means against the steady state's, each within
+/// `bound` (relative).
+fn assert_matches(tr: &Report, amp: f64, s: &usm::steady::SteadyReport, bound: f64) {
+    let pairs = [
+        ("speed rpm", tr.mean_speed_rpm, s.speed_rpm),
+        ("operating amplitude m", amp, s.operating_amplitude_m),
+        (
+            "current A amplitude A",
+            tr.electrodes[0].current_amplitude_a,
+            s.current_a.amplitude_a,
+        ),
+        (
+            "current B amplitude A",
+            tr.electrodes[1].current_amplitude_a,
+            s.current_b.amplitude_a,
+        ),
+        ("input power W", tr.input_power_w, s.active_power_w),
+    ];
+    for (name, t, st) in pairs {
+        let d = (t - st) / st;
+        eprintln!(
+            "{name:24} transient {t:.6e}  steady {st:.6e}  deviation {:+.3} %",
+            100.0 * d
+        );
+        assert!(d.abs() < bound, "{name}: {:.3} %", 100.0 * d);
+    }
+}
+
 fn transient(model: &usm::model::Model, points: usize) -> (Report, f64) {
     let mut options = RunOptions::from_model(model);
     options.duration_s = DURATION_S;
@@ -47,44 +93,12 @@ fn transient(model: &usm::model::Model, points: usize) -> (Report, f64) {
 #[ignore]
 fn settled_transient_matches_the_steady_state() {
     let model = one_wave_model();
-    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
-    let op = OperatingPoint::from_scenario(&model.scenario);
-    let s = solver.solve_swept_down(&op, 5e3).unwrap().report;
-
+    let s = steady_reference(&model);
     let (coarse, _) = transient(&model, 64);
     let (fine, amp) = transient(&model, 128);
-    for tr in [&coarse, &fine] {
-        // Settled: the contact torque carries the load, the speed is steady.
-        assert!(
-            (tr.mean_torque_nm - 0.1).abs() < 1e-3,
-            "torque {}",
-            tr.mean_torque_nm
-        );
-        assert!(tr.speed_std_rpm < 0.01 * tr.mean_speed_rpm.abs());
-    }
-    let pairs = [
-        ("speed rpm", fine.mean_speed_rpm, s.speed_rpm),
-        ("operating amplitude m", amp, s.operating_amplitude_m),
-        (
-            "current A amplitude A",
-            fine.electrodes[0].current_amplitude_a,
-            s.current_a.amplitude_a,
-        ),
-        (
-            "current B amplitude A",
-            fine.electrodes[1].current_amplitude_a,
-            s.current_b.amplitude_a,
-        ),
-        ("input power W", fine.input_power_w, s.active_power_w),
-    ];
-    for (name, t, st) in pairs {
-        let d = (t - st) / st;
-        eprintln!(
-            "{name:24} transient {t:.6e}  steady {st:.6e}  deviation {:+.3} %",
-            100.0 * d
-        );
-        assert!(d.abs() < 0.01, "{name}: {:.3} %", 100.0 * d);
-    }
+    assert_settled(&coarse);
+    assert_settled(&fine);
+    assert_matches(&fine, amp, &s, 0.01);
     let extrapolated = 2.0 * fine.mean_speed_rpm - coarse.mean_speed_rpm;
     let d = (extrapolated - s.speed_rpm) / s.speed_rpm;
     eprintln!(
@@ -228,4 +242,24 @@ fn sweep_down_in_time_jumps_at_the_turning_point() {
         amp_turn * 1e6
     );
     assert!(f_jump <= f_turn + 0.01 * f_turn && rel(f_jump, f_turn) < 0.01);
+}
+
+/// With `simulation.layer_pressure = "point"` each point meets a zone's
+/// entry at its own crossing instead of over its cell's, and the layer's
+/// first-order error goes (docs/speed.md, "Point pressures"): at 32 points
+/// on the wavelength, without extrapolation, every quantity within 0.1 % of
+/// the steady state, a tenth of the bound the cell averages meet at four
+/// times the points (measured: 0.004 % at most, the speed +0.003 %). About
+/// 10 s.
+#[test]
+#[ignore]
+fn point_pressures_match_the_steady_state_without_extrapolation() {
+    let model = one_wave_model();
+    let s = steady_reference(&model);
+    let mut sc = model.scenario.clone();
+    sc.simulation.layer_pressure = usm::scenario::LayerPressure::Point;
+    let point_model = usm::model::Model::build(&sc).unwrap();
+    let (tr, amp) = transient(&point_model, 32);
+    assert_settled(&tr);
+    assert_matches(&tr, amp, &s, 1e-3);
 }

@@ -2,7 +2,7 @@
 //! scheme or two compared in one process.
 
 use crate::model::Model;
-use crate::scenario::{FrictionLawName, IntegrationMethod, Scenario};
+use crate::scenario::{FrictionLawName, IntegrationMethod, LayerPressure, Scenario};
 use crate::sim::RunSummary;
 
 /// The benchmark's targets (motor ms per wall second, both laws; ratio to the
@@ -46,6 +46,22 @@ pub fn parse_scheme(s: &str) -> Result<IntegrationMethod, String> {
     }
 }
 
+pub fn parse_layer_pressure(s: &str) -> Result<LayerPressure, String> {
+    match s {
+        "cell" => Ok(LayerPressure::Cell),
+        "point" => Ok(LayerPressure::Point),
+        other => Err(format!("--layer-pressure = {other}: must be cell or point")),
+    }
+}
+
+/// The name `simulation.layer_pressure` gives the choice.
+pub fn layer_pressure_name(p: LayerPressure) -> &'static str {
+    match p {
+        LayerPressure::Cell => "cell",
+        LayerPressure::Point => "point",
+    }
+}
+
 pub fn parse_law(s: &str) -> Result<FrictionLawName, String> {
     match s {
         "smoothed" => Ok(FrictionLawName::Smoothed),
@@ -68,6 +84,14 @@ pub fn scenario(law: FrictionLawName) -> Result<Scenario, String> {
     Ok(sc)
 }
 
+/// The layer's discretization of a benchmark run: the points per
+/// wavelength (`None`: the scenario's) and the pressure they see.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LayerSetting {
+    pub points_per_wave: Option<u32>,
+    pub pressure: LayerPressure,
+}
+
 /// Runs the benchmark scenario with one scheme and reads back the window means.
 pub fn run_one(
     law: FrictionLawName,
@@ -75,7 +99,13 @@ pub fn run_one(
     duration_s: f64,
     relative_tolerance: Option<f64>,
 ) -> Result<BenchRun, String> {
-    run_with_points(law, scheme, duration_s, relative_tolerance, None)
+    run_with_points(
+        law,
+        scheme,
+        duration_s,
+        relative_tolerance,
+        LayerSetting::default(),
+    )
 }
 
 /// [`run_one`] with `points_per_wave` layer points per wavelength (the
@@ -85,10 +115,15 @@ pub fn run_with_points(
     scheme: IntegrationMethod,
     duration_s: f64,
     relative_tolerance: Option<f64>,
-    points_per_wave: Option<u32>,
+    layer: LayerSetting,
 ) -> Result<BenchRun, String> {
+    let LayerSetting {
+        points_per_wave,
+        pressure,
+    } = layer;
     let mut sc = scenario(law)?;
     sc.simulation.scheme = scheme;
+    sc.simulation.layer_pressure = pressure;
     if let Some(rtol) = relative_tolerance {
         sc.simulation.relative_tolerance = rtol;
     }
@@ -441,14 +476,19 @@ pub fn convergence(
     law: FrictionLawName,
     scheme: IntegrationMethod,
     duration_s: f64,
+    pressure: LayerPressure,
     progress: &mut dyn FnMut(u32),
 ) -> Result<ConvergenceStudy, String> {
+    let layer = |per_wave| LayerSetting {
+        points_per_wave: Some(per_wave),
+        pressure,
+    };
     let mut runs = Vec::new();
     for per_wave in CONVERGENCE_POINTS_PER_WAVE {
         progress(per_wave);
         runs.push((
             per_wave,
-            run_with_points(law, scheme, duration_s, None, Some(per_wave))?,
+            run_with_points(law, scheme, duration_s, None, layer(per_wave))?,
         ));
     }
     progress(CONVERGENCE_REFERENCE_POINTS_PER_WAVE);
@@ -457,7 +497,7 @@ pub fn convergence(
         scheme,
         duration_s,
         None,
-        Some(CONVERGENCE_REFERENCE_POINTS_PER_WAVE),
+        layer(CONVERGENCE_REFERENCE_POINTS_PER_WAVE),
     )?;
     Ok(ConvergenceStudy { runs, reference })
 }

@@ -152,6 +152,11 @@ struct BenchArgs {
     /// doubling (second order gives 4; the target is 3.5). About 80 seconds.
     #[arg(long)]
     convergence: bool,
+    /// The pressure the layer points see in `--convergence`: cell (the
+    /// hat average over each point's cell, the default) or point (the value
+    /// at the point; the 1,024-point reference then takes about 8 minutes).
+    #[arg(long, default_value = "cell")]
+    layer_pressure: String,
 }
 
 #[derive(Args, Debug)]
@@ -655,7 +660,9 @@ fn bench_command(args: BenchArgs) -> Result<(), CliError> {
     let (law, duration_s) = (&args.law, args.duration_s);
     let law_name = bench::parse_law(law).map_err(CliError::Input)?;
     if args.convergence {
-        return bench_convergence(law_name, law, scheme_or_default);
+        let pressure =
+            bench::parse_layer_pressure(&args.layer_pressure).map_err(CliError::Input)?;
+        return bench_convergence(law_name, law, scheme_or_default, pressure);
     }
     let scheme = scheme_or_default;
     let reference = args
@@ -700,14 +707,16 @@ fn bench_convergence(
     law: crate::scenario::FrictionLawName,
     law_label: &str,
     scheme: crate::scenario::IntegrationMethod,
+    pressure: crate::scenario::LayerPressure,
 ) -> Result<(), CliError> {
     let duration_s = bench::TARGETS_DURATION_S;
     println!(
-        "usm bench --convergence: usr60-dragging over {:.1} ms, law {law_label}, {}",
+        "usm bench --convergence: usr60-dragging over {:.1} ms, law {law_label}, {}, layer pressure {}",
         duration_s * 1e3,
-        bench::scheme_name(scheme)
+        bench::scheme_name(scheme),
+        bench::layer_pressure_name(pressure)
     );
-    let study = bench::convergence(law, scheme, duration_s, &mut |per_wave| {
+    let study = bench::convergence(law, scheme, duration_s, pressure, &mut |per_wave| {
         eprintln!("running {per_wave} layer points per wavelength");
     })
     .map_err(CliError::Runtime)?;

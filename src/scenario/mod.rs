@@ -264,6 +264,31 @@ pub struct SimulationSection {
     /// `usm run --layer-points` overrides the total.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub layer_points_per_wave: Option<u32>,
+    /// The pressure each layer point's friction sees: `"cell"` (the default)
+    /// averages it over the point's cell with a hat weight, so a point
+    /// meets a zone's entry over its cell's crossing time and the layer
+    /// converges at first order in the spacing; `"point"` takes the
+    /// pressure at the point itself, so the point meets the entry at its own
+    /// crossing (`docs/speed.md`: 0.2 % of the dragging torque at 32 points
+    /// per wavelength, at more steps).
+    #[serde(default, skip_serializing_if = "LayerPressure::is_cell")]
+    pub layer_pressure: LayerPressure,
+}
+
+/// `simulation.layer_pressure`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LayerPressure {
+    #[default]
+    Cell,
+    Point,
+}
+
+impl LayerPressure {
+    /// The default, which a written scenario leaves out.
+    pub fn is_cell(&self) -> bool {
+        *self == LayerPressure::Cell
+    }
 }
 
 /// Longest run a scenario may ask for, in excitation periods (at the usual
@@ -291,6 +316,7 @@ impl Default for SimulationSection {
             max_wall_s: None,
             max_steps: None,
             layer_points_per_wave: None,
+            layer_pressure: LayerPressure::Cell,
         }
     }
 }

@@ -271,6 +271,7 @@ impl<'m> MotorSystem<'m> {
             sb.harmonics.max(rb.harmonics),
         );
         layer.lifted = model.scenario.model.free_stator;
+        layer.pressure_sampling = model.scenario.simulation.layer_pressure;
         let switched = matches!(friction, TransientFriction::CoulombSwitched { .. });
         let layout = Layout {
             ns: sb.dim(),

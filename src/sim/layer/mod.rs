@@ -12,13 +12,18 @@
 //! shear `u_i`. Its friction sees the pressure averaged over its cell,
 //! `p_i = (1/Delta) integral over cell and zones of p` (exact, from the
 //! antiderivative), which is continuous in time as zone edges sweep over the
-//! cell; so every point's stress, and the resultants, are continuous. The
+//! cell; so every point's stress, and the resultants, are continuous. With
+//! `simulation.layer_pressure = "point"` a point sees the pressure at its
+//! own centre instead: it meets a zone's entry jump at its own crossing,
+//! which removes the cell average's first-order error at the cost of a jump
+//! per point and entry for the step to resolve. The
 //! tangential resultants use the points as quadrature nodes, which makes the
 //! power identity exact in the discrete model:
 //! `sum Q q_dot + F_c c_dot = -(normal and tangential contact powers)`.
 
 use crate::model::basis::FourierBasis;
 use crate::model::quadrature;
+use crate::scenario::LayerPressure;
 use crate::sim::profile::{Lap, RhsProfile, RhsStage};
 
 /// Width of the linear ramp that replaces `sign(V0)` in the transient `slip`
@@ -78,6 +83,9 @@ pub struct LayerModel {
     /// The rotor lifted off (`model.free_stator`): no zone is ever found,
     /// so every point is free and the layer carries no force.
     pub lifted: bool,
+    /// The pressure a point's friction sees: its cell's hat average, or
+    /// the value at the point (`simulation.layer_pressure`).
+    pub pressure_sampling: LayerPressure,
 }
 
 /// Value rows of the basis (without the constant) at a fixed set of
@@ -303,6 +311,8 @@ pub struct LayerWorkspace {
     coef_eps: Vec<f64>,
     coef_rate: Vec<f64>,
     coef_p: Vec<f64>,
+    /// `coef_p` rotated to rotor coordinates (point values only).
+    rot_p: Vec<f64>,
     gram_p: Vec<f64>,
     gram_rate: Vec<f64>,
 }
@@ -339,6 +349,7 @@ impl LayerModel {
             grid_rows: TrigRows::default(),
             point_rows: TrigRows::default(),
             lifted: false,
+            pressure_sampling: LayerPressure::Cell,
         }
         .with_tables()
     }
@@ -402,6 +413,7 @@ impl LayerModel {
             coef_eps: vec![0.0; self.basis.dim()],
             coef_rate: vec![0.0; self.basis.dim()],
             coef_p: vec![0.0; self.basis.dim()],
+            rot_p: vec![0.0; self.basis.dim()],
             gram_p: vec![0.0; self.basis.dim()],
             gram_rate: vec![0.0; self.basis.dim()],
         }
@@ -999,6 +1011,10 @@ impl LayerModel {
         }
         let delta = self.spacing_m();
         ws.point_pressure_pa.iter_mut().for_each(|v| *v = 0.0);
+        if self.pressure_sampling == LayerPressure::Point {
+            self.point_values(f, ws);
+            return;
+        }
         rotate(&ws.diff_q, &ws.rot, &mut ws.rot_dq);
         rotate(&ws.diff_v, &ws.rot, &mut ws.rot_dv);
         self.moment_coefficients(cd, ws);
@@ -1038,6 +1054,35 @@ impl LayerModel {
                     break;
                 }
                 k += 1;
+            }
+        }
+    }
+
+    /// Point values (`LayerPressure::Point`): the pressure at each point's
+    /// centre where a zone covers it, zero elsewhere, after `ws.rot` is set.
+    /// A point then meets a zone's entry jump (the Kelvin-Voigt term
+    /// `k_N theta eps_dot`) at its own crossing, not over its cell's.
+    fn point_values(&self, f: &Fields, ws: &mut LayerWorkspace) {
+        rotate(&ws.coef_p, &ws.rot, &mut ws.rot_p);
+        let delta = self.spacing_m();
+        let n = self.points as i64;
+        let t = &self.point_rows;
+        for zi in 0..ws.zones.len() {
+            let z = ws.zones[zi];
+            if !(z.start_m.is_finite() && z.end_m.is_finite() && f.rotor_position_m.is_finite()) {
+                continue;
+            }
+            // Zone in rotor coordinates; the centres (k + 1/2) Delta in [start, end).
+            let start = (z.start_m - f.rotor_position_m).rem_euclid(self.length_m);
+            let end = start + (z.end_m - z.start_m);
+            let first = (start / delta - 0.5).ceil() as i64;
+            for k in first..first + n {
+                if (k as f64 + 0.5) * delta >= end {
+                    break;
+                }
+                let i = k.rem_euclid(n) as usize;
+                let row = TrigRows::row(&t.value, t.width, i);
+                ws.point_pressure_pa[i] = (ws.rot_p[0] + dot_tail(&ws.rot_p, row)).max(0.0);
             }
         }
     }

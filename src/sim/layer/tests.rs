@@ -268,3 +268,48 @@ fn hat_pressures_match_quadrature() {
         }
     }
 }
+
+/// Point values (`LayerPressure::Point`): each point's pressure is the
+/// pressure field at its own centre where a zone covers it and zero
+/// elsewhere, for partial contact (zones wrapping the period's end at
+/// some rotor positions) and full contact; the recurrence at the lab
+/// position is the reference, so the two agree to round-off of the
+/// field's scale.
+#[test]
+fn point_values_are_the_pressure_at_each_point() {
+    let mut m = layer(48);
+    m.pressure_sampling = LayerPressure::Point;
+    let n = m.basis.dim();
+    let mut covered = 0;
+    for (amp, c) in [(1e-6, 0.0123), (1e-6, -0.0571), (1e-9, -0.031)] {
+        let (qs, vs, qr) = wave(n, amp, FourierBasis::sin_index(2), 0.2);
+        let f = wave_fields(&qs, &vs, &qr, c);
+        let mut ws = m.workspace(n, n);
+        let shear = vec![0.0; m.points];
+        m.evaluate(&f, &shear, &mut ws);
+        assert_eq!(ws.full_contact, amp < 1e-8);
+        let scale = 4e13 * (amp + 1.7e-8);
+        for i in 0..m.points {
+            let x = m.point_position(i, c);
+            let inside = ws.zones.iter().any(|z| {
+                (-1..=1).any(|s| {
+                    let xs = x + s as f64 * m.length_m;
+                    xs >= z.start_m && xs < z.end_m
+                })
+            });
+            let want = if inside {
+                covered += 1;
+                m.normal_at(&ws, f.rotor_speed_m_s, x).pressure.max(0.0)
+            } else {
+                0.0
+            };
+            let got = ws.point_pressure_pa[i];
+            assert!(
+                (got - want).abs() < 1e-12 * scale,
+                "amp {amp}, c {c}, point {i}: {got} vs {want}"
+            );
+        }
+    }
+    // Both cases met: points inside and outside the zones.
+    assert!(covered > m.points && covered < 3 * m.points, "{covered}");
+}

@@ -1028,14 +1028,10 @@ impl LayerModel {
             return;
         }
         for zi in 0..ws.zones.len() {
-            let z = ws.zones[zi];
-            // A non-finite state (the integrator reports it) must not make the loop misbehave.
-            if !(z.start_m.is_finite() && z.end_m.is_finite() && f.rotor_position_m.is_finite()) {
+            let Some((start, end)) = self.rotor_interval(ws.zones[zi], f.rotor_position_m) else {
                 continue;
-            }
-            // Zone start in rotor coordinates, in [0, L); centres at (k + 1/2) Delta.
-            let start = (z.start_m - f.rotor_position_m).rem_euclid(self.length_m);
-            let end = start + (z.end_m - z.start_m);
+            };
+            // Centres at (k + 1/2) Delta.
             let mut k = ((start / delta) - 0.5).floor() as i64;
             let mut lo = self.rotor_moments(ws, start);
             let k_end = k + self.points as i64 + 2;
@@ -1058,6 +1054,18 @@ impl LayerModel {
         }
     }
 
+    /// A zone in rotor coordinates, `(start, end)` with `start` in `[0, L)`;
+    /// `None` for a non-finite state (the integrator reports it), so that the
+    /// point loops cannot misbehave.
+    #[inline]
+    fn rotor_interval(&self, z: Zone, rotor_position_m: f64) -> Option<(f64, f64)> {
+        if !(z.start_m.is_finite() && z.end_m.is_finite() && rotor_position_m.is_finite()) {
+            return None;
+        }
+        let start = (z.start_m - rotor_position_m).rem_euclid(self.length_m);
+        Some((start, start + (z.end_m - z.start_m)))
+    }
+
     /// Point values (`LayerPressure::Point`): the pressure at each point's
     /// centre where a zone covers it, zero elsewhere, after `ws.rot` is set.
     /// A point then meets a zone's entry jump (the Kelvin-Voigt term
@@ -1068,13 +1076,10 @@ impl LayerModel {
         let n = self.points as i64;
         let t = &self.point_rows;
         for zi in 0..ws.zones.len() {
-            let z = ws.zones[zi];
-            if !(z.start_m.is_finite() && z.end_m.is_finite() && f.rotor_position_m.is_finite()) {
+            let Some((start, end)) = self.rotor_interval(ws.zones[zi], f.rotor_position_m) else {
                 continue;
-            }
-            // Zone in rotor coordinates; the centres (k + 1/2) Delta in [start, end).
-            let start = (z.start_m - f.rotor_position_m).rem_euclid(self.length_m);
-            let end = start + (z.end_m - z.start_m);
+            };
+            // The centres (k + 1/2) Delta in [start, end).
             let first = (start / delta - 0.5).ceil() as i64;
             for k in first..first + n {
                 if (k as f64 + 0.5) * delta >= end {

@@ -223,25 +223,32 @@ fn closed_form_normal_forces_equal_the_zone_quadrature() {
     assert!(kinds.iter().filter(|k| !k.1).count() >= 2, "{kinds:?}");
 }
 
+/// The layer evaluated on `wave(n, amp, sin 2, 0.2)` with the rotor at `c`
+/// and zero shear: the rotor speed and the workspace after it.
+fn evaluated_on_wave(m: &LayerModel, amp: f64, c: f64) -> (f64, LayerWorkspace) {
+    let n = m.basis.dim();
+    let (qs, vs, qr) = wave(n, amp, FourierBasis::sin_index(2), 0.2);
+    let f = wave_fields(&qs, &vs, &qr, c);
+    let mut ws = m.workspace(n, n);
+    let shear = vec![0.0; m.points];
+    m.evaluate(&f, &shear, &mut ws);
+    assert_eq!(ws.full_contact, amp < 1e-8);
+    (f.rotor_speed_m_s, ws)
+}
+
 /// Hat-weighted point pressures equal a brute-force quadrature of
 /// `p phi_i` over the contact set, for partial and full contact.
 #[test]
 fn hat_pressures_match_quadrature() {
     let m = layer(48);
-    let n = m.basis.dim();
     for (amp, c) in [(1e-6, 0.0123), (1e-9, -0.031)] {
-        let (qs, vs, qr) = wave(n, amp, FourierBasis::sin_index(2), 0.2);
-        let f = wave_fields(&qs, &vs, &qr, c);
-        let mut ws = m.workspace(n, n);
-        let shear = vec![0.0; m.points];
-        m.evaluate(&f, &shear, &mut ws);
-        assert_eq!(ws.full_contact, amp < 1e-8);
+        let (speed, ws) = evaluated_on_wave(&m, amp, c);
         let delta = m.spacing_m();
         let rule = quadrature::gauss_legendre(12);
         for i in 0..m.points {
             let xi = c + (i as f64 + 0.5) * delta;
             let weight = |x: f64| {
-                let np = m.normal_at(&ws, f.rotor_speed_m_s, x);
+                let np = m.normal_at(&ws, speed, x);
                 np.pressure * (1.0 - (x - xi).abs() / delta)
             };
             // Quadrature over the exact zones (shifted by whole periods), split at the hat's kink.
@@ -279,15 +286,9 @@ fn hat_pressures_match_quadrature() {
 fn point_values_are_the_pressure_at_each_point() {
     let mut m = layer(48);
     m.pressure_sampling = LayerPressure::Point;
-    let n = m.basis.dim();
     let mut covered = 0;
     for (amp, c) in [(1e-6, 0.0123), (1e-6, -0.0571), (1e-9, -0.031)] {
-        let (qs, vs, qr) = wave(n, amp, FourierBasis::sin_index(2), 0.2);
-        let f = wave_fields(&qs, &vs, &qr, c);
-        let mut ws = m.workspace(n, n);
-        let shear = vec![0.0; m.points];
-        m.evaluate(&f, &shear, &mut ws);
-        assert_eq!(ws.full_contact, amp < 1e-8);
+        let (speed, ws) = evaluated_on_wave(&m, amp, c);
         let scale = 4e13 * (amp + 1.7e-8);
         for i in 0..m.points {
             let x = m.point_position(i, c);
@@ -299,7 +300,7 @@ fn point_values_are_the_pressure_at_each_point() {
             });
             let want = if inside {
                 covered += 1;
-                m.normal_at(&ws, f.rotor_speed_m_s, x).pressure.max(0.0)
+                m.normal_at(&ws, speed, x).pressure.max(0.0)
             } else {
                 0.0
             };

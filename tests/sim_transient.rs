@@ -536,7 +536,7 @@ fn speed_bounds_of_a_travelling_wave_are_the_crest_speed() {
     let sc = active_scenario(FrictionLawName::Smoothed);
     let model = Model::build(&sc).unwrap();
     let (exc, load) = usm::sim::system::drive_from_scenario(&sc);
-    let sys = MotorSystem::new(&model, exc, load, 96).unwrap();
+    let mut sys = MotorSystem::new(&model, exc, load, 96).unwrap();
     let l = sys.layout;
     let n = model.geometry.n_waves;
     let k = 2.0 * std::f64::consts::PI / model.geometry.wavelength_m;
@@ -775,5 +775,87 @@ fn harmonic_power_ledger_closes_and_splits_by_stress() {
                 }
             }
         }
+    }
+}
+
+/// The active scenario with point pressures (`simulation.layer_pressure =
+/// "point"`) and the law given.
+fn point_pressure_model(law: FrictionLawName) -> Model {
+    let mut sc = active_scenario(law);
+    sc.simulation.layer_pressure = usm::scenario::LayerPressure::Point;
+    Model::build(&sc).unwrap()
+}
+
+/// With point pressures the smoothed and slip laws carry contact modes, and
+/// a point's entry is a located event: every fired free point sits on its
+/// zone's edge (`min(k_N eps, p)` vanishes to the dense output's error,
+/// rtol 1e-7 of the static pressure), and at every sample no point that a
+/// zone covers is left free (its pressure would be missing from its friction).
+#[test]
+fn point_entries_are_located_on_the_zone_edges() {
+    use usm::integrate::OdeSystem;
+    use usm::sim::layer::{CONTACT_FREE, CONTACT_IN};
+    let model = point_pressure_model(FrictionLawName::Smoothed);
+    let (mut sys, tr) = trace(&model, None, 2.5e-4);
+    let l = sys.layout;
+    assert_eq!(l.modes, l.points);
+    let p_scale = sys.layer.normal_stiffness_n_m3 * sys.layer.precompression_m;
+    let o = l.modes().start;
+    let mut g = vec![0.0; l.points];
+    let mut entries = 0;
+    for (t, fired, before, _) in &tr.events {
+        // The event functions fill the points' k_N eps and p.
+        sys.events(*t, before, &mut g);
+        for &i in fired {
+            if before[o + i] == CONTACT_FREE {
+                let (e, p) = (
+                    sys.ws.point_compression_pa[i],
+                    sys.ws.point_field_pressure_pa[i],
+                );
+                assert!(
+                    e.min(p).abs() < 1e-6 * p_scale,
+                    "t {t} point {i}: k_N eps {e}, p {p}"
+                );
+                entries += 1;
+            }
+        }
+    }
+    // Each point meets about one zone per period once the start's full
+    // contact has opened: 96 points give hundreds of entries in 11 periods.
+    assert!(
+        entries > 96,
+        "{entries} entries of {} events",
+        tr.events.len()
+    );
+    for (t, y) in &tr.samples {
+        sys.events(*t, y, &mut g);
+        for i in 0..l.points {
+            let (e, p) = (
+                sys.ws.point_compression_pa[i],
+                sys.ws.point_field_pressure_pa[i],
+            );
+            if e.min(p) > 1e-6 * p_scale {
+                assert_eq!(y[o + i], CONTACT_IN, "t {t} point {i}");
+            }
+        }
+    }
+}
+
+/// The power balance with point pressures, for each law (the switched
+/// Coulomb law keeps its stick/slip modes; its entries are not located):
+/// to 1e-6 of the input energy at every sample.
+#[test]
+fn energy_balance_closes_with_point_pressures() {
+    for law in [
+        FrictionLawName::Smoothed,
+        FrictionLawName::Slip,
+        FrictionLawName::Coulomb,
+    ] {
+        let model = point_pressure_model(law);
+        let path = out(&format!("balance-point-{law:?}.mcap"));
+        let summary = usm::sim::run(&model, &options(&model, 1.0e-4), &path).unwrap();
+        assert_eq!(summary.status, "completed");
+        let (samples, input_final) = assert_balance(&path, 1e-6);
+        assert!(samples > 100 && input_final > 0.0, "{law:?}");
     }
 }

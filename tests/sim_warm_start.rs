@@ -26,8 +26,17 @@ fn messages_after(path: &Path, after_ns: u64) -> Vec<(String, u64, Vec<u8>)> {
 }
 
 fn continued_run_is_the_uninterrupted_run(law: FrictionLawName, name: &str) {
+    continued_run_is_the_uninterrupted_run_with(law, usm::scenario::LayerPressure::Cell, name);
+}
+
+fn continued_run_is_the_uninterrupted_run_with(
+    law: FrictionLawName,
+    pressure: usm::scenario::LayerPressure,
+    name: &str,
+) {
     let d = 5e-5;
     let mut sc = active_scenario(law);
+    sc.simulation.layer_pressure = pressure;
     sc.output.checkpoint_every_s = Some(d);
     let model = Model::build(&sc).unwrap();
     let whole = out(&format!("{name}-whole.mcap"));
@@ -85,6 +94,17 @@ fn continued_smoothed_run_is_bit_identical() {
 #[test]
 fn continued_switched_coulomb_run_is_bit_identical() {
     continued_run_is_the_uninterrupted_run(FrictionLawName::Coulomb, "coulomb");
+}
+
+/// With point pressures the contact modes are part of the state, and a
+/// continued run is the uninterrupted one to the bit.
+#[test]
+fn continued_point_pressure_run_is_bit_identical() {
+    continued_run_is_the_uninterrupted_run_with(
+        FrictionLawName::Smoothed,
+        usm::scenario::LayerPressure::Point,
+        "point",
+    );
 }
 
 /// A changed drive frequency keeps the drive phase: the voltage at the
@@ -152,6 +172,16 @@ fn changed_model_is_refused_with_the_field() {
     assert!(e.starts_with("friction.law = coulomb"), "{e}");
     let e = c.compatible(&model, 192).unwrap_err();
     assert!(e.contains("layer points = 192"), "{e}");
+    // The layer's pressure sampling changes the state (the contact modes).
+    let mut point = sc.clone();
+    point.simulation.layer_pressure = usm::scenario::LayerPressure::Point;
+    let e = c
+        .compatible(&Model::build(&point).unwrap(), 96)
+        .unwrap_err();
+    assert!(
+        e.starts_with("simulation.layer_pressure = point: the checkpoint's run has cell"),
+        "{e}"
+    );
 
     // On the command line: exit 2 and one line naming the field.
     let file = out("refuse.toml");

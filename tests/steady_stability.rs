@@ -296,7 +296,7 @@ fn steady_scenario_starts_the_transient_on_the_state() {
     assert_eq!(sc.excitation.frequency_hz, st.point.frequency_hz);
     let started = usm::model::Model::build(&sc).unwrap();
     let (excitation, load) = usm::sim::system::drive_from_scenario(&sc);
-    let system = usm::sim::MotorSystem::new(&started, excitation, load, 64).unwrap();
+    let mut system = usm::sim::MotorSystem::new(&started, excitation, load, 64).unwrap();
     let y = system.initial_state();
     let l = system.layout;
     assert_eq!(&y[l.qs()], &st.stator_q_m[..]);

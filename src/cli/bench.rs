@@ -54,14 +54,6 @@ pub fn parse_layer_pressure(s: &str) -> Result<LayerPressure, String> {
     }
 }
 
-/// The name `simulation.layer_pressure` gives the choice.
-pub fn layer_pressure_name(p: LayerPressure) -> &'static str {
-    match p {
-        LayerPressure::Cell => "cell",
-        LayerPressure::Point => "point",
-    }
-}
-
 pub fn parse_law(s: &str) -> Result<FrictionLawName, String> {
     match s {
         "smoothed" => Ok(FrictionLawName::Smoothed),

@@ -154,7 +154,7 @@ struct BenchArgs {
     convergence: bool,
     /// The pressure the layer points see in `--convergence`: cell (the
     /// hat average over each point's cell, the default) or point (the value
-    /// at the point; the 1,024-point reference then takes about 8 minutes).
+    /// at the point; the 1,024-point reference then takes about 3 minutes).
     #[arg(long, default_value = "cell")]
     layer_pressure: String,
 }
@@ -714,7 +714,7 @@ fn bench_convergence(
         "usm bench --convergence: usr60-dragging over {:.1} ms, law {law_label}, {}, layer pressure {}",
         duration_s * 1e3,
         bench::scheme_name(scheme),
-        bench::layer_pressure_name(pressure)
+        crate::scenario::layer_pressure_name(pressure)
     );
     let study = bench::convergence(law, scheme, duration_s, pressure, &mut |per_wave| {
         eprintln!("running {per_wave} layer points per wavelength");

@@ -269,8 +269,8 @@ pub struct SimulationSection {
     /// meets a zone's entry over its cell's crossing time and the layer
     /// converges at first order in the spacing; `"point"` takes the
     /// pressure at the point itself, so the point meets the entry at its own
-    /// crossing (`docs/speed.md`: 0.2 % of the dragging torque at 32 points
-    /// per wavelength, at more steps).
+    /// crossing, a located event (`docs/speed.md`: 0.17 % of the dragging
+    /// torque at 32 points per wavelength, at the cell averages' steps at 64).
     #[serde(default, skip_serializing_if = "LayerPressure::is_cell")]
     pub layer_pressure: LayerPressure,
 }
@@ -288,6 +288,14 @@ impl LayerPressure {
     /// The default, which a written scenario leaves out.
     pub fn is_cell(&self) -> bool {
         *self == LayerPressure::Cell
+    }
+}
+
+/// The name `simulation.layer_pressure` gives the choice.
+pub fn layer_pressure_name(p: LayerPressure) -> &'static str {
+    match p {
+        LayerPressure::Cell => "cell",
+        LayerPressure::Point => "point",
     }
 }
 

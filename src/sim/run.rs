@@ -73,6 +73,17 @@ impl Checkpoint {
                 self.layer_points
             ));
         }
+        let (was, is) = (
+            old.simulation.layer_pressure,
+            model.scenario.simulation.layer_pressure,
+        );
+        if was != is {
+            return Err(format!(
+                "simulation.layer_pressure = {}: the checkpoint's run has {}; a warm start keeps the layer's discretization",
+                crate::scenario::layer_pressure_name(is),
+                crate::scenario::layer_pressure_name(was)
+            ));
+        }
         let old_model = Model::build(&old).map_err(|e| e.to_string())?;
         for (a, b) in old_model
             .parameters

@@ -2,9 +2,10 @@
 //!
 //! State (deviation from the static preloaded equilibrium):
 //! `[q_s | q_r | v_s | v_r | c | c_dot | u_1..u_P | modes | energy accumulators]`,
-//! the modes (stick 0, slip direction +-1 per layer point) only with the
-//! switched Coulomb law: they are constant between located events, so the
-//! sampled states carry the modes they were computed with.
+//! the modes (stick 0, slip direction +-1 per layer point) with the
+//! switched Coulomb law, or the contact modes (free 0, in contact 1) with
+//! point pressures and the other laws: they are constant between located
+//! events, so the sampled states carry the modes they were computed with.
 //! The accumulators integrate the electrical input, each loss mechanism, the
 //! output work and the work of a scheduled preload, so the power balance can
 //! be checked against the stored energy computed from the state
@@ -17,7 +18,10 @@ use rustfft::{num_complex::Complex64, Fft, FftPlanner};
 use serde::Serialize;
 
 use super::drive::{DriveWaveform, Excitation, Signal, Voltages};
-use super::layer::{Fields, LayerModel, LayerWorkspace, TransientFriction, Zone, MODE_STICK};
+use super::layer::{
+    Fields, LayerModel, LayerWorkspace, TransientFriction, Zone, CONTACT_FREE, CONTACT_IN,
+    MODE_STICK,
+};
 use super::profile::RhsStage;
 use crate::integrate::{Direction, EventAction, OdeSystem};
 use crate::model::{FourierBasis, Model};
@@ -108,7 +112,8 @@ pub struct Layout {
     pub ns: usize,
     pub nr: usize,
     pub points: usize,
-    /// Point modes in the state: `points` with the switched Coulomb law, else 0.
+    /// Point modes in the state: `points` with the switched Coulomb law or
+    /// with contact modes (point pressures), else 0.
     pub modes: usize,
 }
 
@@ -248,6 +253,21 @@ impl<'m> MotorSystem<'m> {
         points: usize,
         friction: TransientFriction,
     ) -> Result<Self, ScenarioError> {
+        let pressure = model.scenario.simulation.layer_pressure;
+        Self::with_layer(model, excitation, load, points, friction, pressure)
+    }
+
+    /// As [`MotorSystem::with_friction`] with the layer points' pressure
+    /// sampling given (the Floquet map, whose fixed steps have no events,
+    /// keeps the cell averages).
+    pub fn with_layer(
+        model: &'m Model,
+        excitation: Excitation,
+        load: Load,
+        points: usize,
+        friction: TransientFriction,
+        pressure: crate::scenario::LayerPressure,
+    ) -> Result<Self, ScenarioError> {
         if model.layer.relaxation_time_s <= 0.0 {
             return Err(ScenarioError::field(
                 "motor.layer_relaxation_time_s",
@@ -271,13 +291,17 @@ impl<'m> MotorSystem<'m> {
             sb.harmonics.max(rb.harmonics),
         );
         layer.lifted = model.scenario.model.free_stator;
-        layer.pressure_sampling = model.scenario.simulation.layer_pressure;
+        layer.pressure_sampling = pressure;
         let switched = matches!(friction, TransientFriction::CoulombSwitched { .. });
         let layout = Layout {
             ns: sb.dim(),
             nr: rb.dim(),
             points,
-            modes: if switched { points } else { 0 },
+            modes: if switched || layer.carries_contact_modes() {
+                points
+            } else {
+                0
+            },
         };
         let mut ws = layer.workspace(sb.dim(), rb.dim());
         let zs = vec![0.0; sb.dim()];
@@ -351,7 +375,10 @@ impl<'m> MotorSystem<'m> {
     /// perturbation on every harmonic but the operating one (stator first,
     /// then rotor, harmonics in increasing order, one random phase each),
     /// plus the explicit modal displacements and velocities.
-    pub fn initial_state(&self) -> Vec<f64> {
+    /// The start state of a run from rest: the scenario's initial section
+    /// (seeded perturbation, initial modes and rotor speed), and the contact
+    /// modes of the points a zone covers there.
+    pub fn initial_state(&mut self) -> Vec<f64> {
         use rand_chacha::rand_core::{Rng, SeedableRng};
         let mut y = vec![0.0; self.layout.dim()];
         let init = &self.model.scenario.initial;
@@ -389,6 +416,7 @@ impl<'m> MotorSystem<'m> {
             }
         }
         y[l.cd()] = self.speed_m_s_from_rpm(init.rotor_speed_rpm);
+        self.start_contact_modes(0.0, &mut y);
         y
     }
 
@@ -953,6 +981,10 @@ impl OdeSystem for MotorSystem<'_> {
     }
 
     fn events(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
+        if self.layer.carries_contact_modes() {
+            self.contact_mode_events(t, y, g);
+            return;
+        }
         let mu_static = match self.layer.friction {
             TransientFriction::CoulombSwitched { mu_static, .. } => mu_static,
             _ => return,
@@ -985,6 +1017,10 @@ impl OdeSystem for MotorSystem<'_> {
     /// where the point is in contact (the stress `mu_k p` is then inside the
     /// static cone); a free point's slip direction follows its slip speed.
     fn handle_event(&mut self, t: f64, y: &mut [f64], fired: &[usize]) -> EventAction {
+        if self.layer.carries_contact_modes() {
+            self.switch_contact_modes(t, y, fired);
+            return EventAction::Continue;
+        }
         let l = self.layout;
         let cd = self.rotor_speed(t, y);
         {
@@ -1029,6 +1065,66 @@ impl OdeSystem for MotorSystem<'_> {
 }
 
 impl MotorSystem<'_> {
+    /// Contact modes: a free point's entry, a point in contact's compression
+    /// vanishing under pressure ([`LayerModel::contact_mode_events`]).
+    fn contact_mode_events(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
+        if self.layer.lifted {
+            g.iter_mut().for_each(|v| *v = 1.0);
+            return;
+        }
+        self.point_normal_values_at(t, y);
+        let l = self.layout;
+        self.layer.contact_mode_events(&y[l.modes()], &self.ws, g);
+    }
+
+    /// `k_N eps` and `p` at every point's centre at `(t, y)`, into the workspace.
+    fn point_normal_values_at(&mut self, t: f64, y: &[f64]) {
+        let cd = self.rotor_speed(t, y);
+        let f = self.fields(y, cd);
+        self.layer.point_normal_values(&f, &mut self.ws);
+    }
+
+    /// Flips the fired points' contact modes, and sets free every point in
+    /// contact that has left its zone (`min(k_N eps, p) <= 0`, where both
+    /// modes give it the same free decay), so that its next entry is an event.
+    fn switch_contact_modes(&mut self, t: f64, y: &mut [f64], fired: &[usize]) {
+        self.point_normal_values_at(t, y);
+        let l = self.layout;
+        let o = l.modes().start;
+        for i in 0..l.points {
+            let (e, p) = (
+                self.ws.point_compression_pa[i],
+                self.ws.point_field_pressure_pa[i],
+            );
+            if fired.contains(&i) {
+                y[o + i] = if y[o + i] == CONTACT_IN {
+                    CONTACT_FREE
+                } else {
+                    CONTACT_IN
+                };
+            } else if y[o + i] == CONTACT_IN && e.min(p) <= 0.0 {
+                y[o + i] = CONTACT_FREE;
+            }
+        }
+    }
+
+    /// The contact modes at the start of a run from rest: in contact where
+    /// a zone covers the point (`min(k_N eps, p) > 0`). A no-op without
+    /// contact modes.
+    fn start_contact_modes(&mut self, t: f64, y: &mut [f64]) {
+        if !self.layer.carries_contact_modes() || self.layer.lifted {
+            return;
+        }
+        self.point_normal_values_at(t, y);
+        let l = self.layout;
+        let o = l.modes().start;
+        for i in 0..l.points {
+            let inside =
+                self.ws.point_compression_pa[i].min(self.ws.point_field_pressure_pa[i]) > 0.0;
+            y[o + i] = if inside { CONTACT_IN } else { CONTACT_FREE };
+        }
+    }
+
     /// Zone count and full contact, packed (as [`OdeSystem::signature`]).
     fn topology_signature(ws: &LayerWorkspace) -> u64 {
         ws.zones.len() as u64 | (u64::from(ws.full_contact) << 32)

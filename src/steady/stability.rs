@@ -54,6 +54,10 @@ use crate::sim::layer::TransientFriction;
 use crate::sim::system::{transient_friction, Layout};
 use crate::sim::{Load, MotorSystem};
 
+/// The Floquet map's layer: the cell averages, whose right-hand side is
+/// smooth without events (its fixed steps locate none).
+const FLOQUET_LAYER_PRESSURE: crate::scenario::LayerPressure = crate::scenario::LayerPressure::Cell;
+
 /// Largest orbit residual for a trusted verdict. Measured: 5.8e-4 at the
 /// 41 kHz operating point (the Floquet rate within 0.8 % of the transient's);
 /// 4.8e-2 at 43.8 kHz, 57 % contact, where a layer-dominated mode appears
@@ -473,10 +477,16 @@ impl<'m> MapSpec<'m> {
             super::SteadyLoad::Speed { speed_rpm } => Load::Speed(Signal::constant(speed_rpm)),
             super::SteadyLoad::Torque { torque_nm } => Load::Torque(Signal::constant(torque_nm)),
         };
-        let layout =
-            MotorSystem::with_friction(model, excitation.clone(), load.clone(), points, friction)
-                .map_err(|e| StabilityError::Input(e.to_string()))?
-                .layout;
+        let layout = MotorSystem::with_layer(
+            model,
+            excitation.clone(),
+            load.clone(),
+            points,
+            friction,
+            FLOQUET_LAYER_PRESSURE,
+        )
+        .map_err(|e| StabilityError::Input(e.to_string()))?
+        .layout;
         let n = layout.dim() - crate::sim::system::ENERGY_NAMES.len();
         let spacing_m = model.geometry.model_length_m / points as f64;
         let drift = state.wave_speed_m_s - state.rotor_speed_m_s;
@@ -510,12 +520,13 @@ impl<'m> MapSpec<'m> {
     /// system's workspace is scratch), so a column does not depend on which
     /// map computes it.
     fn build(&self) -> FloquetMap<'m> {
-        let mut system = MotorSystem::with_friction(
+        let mut system = MotorSystem::with_layer(
             self.model,
             self.excitation.clone(),
             self.load.clone(),
             self.points,
             self.friction,
+            FLOQUET_LAYER_PRESSURE,
         )
         .expect("built once above");
         system.preload_n = Signal::constant(self.preload_n);

@@ -15,8 +15,9 @@
 //! cell; so every point's stress, and the resultants, are continuous. With
 //! `simulation.layer_pressure = "point"` a point sees the pressure at its
 //! own centre instead: it meets a zone's entry jump at its own crossing,
-//! which removes the cell average's first-order error at the cost of a jump
-//! per point and entry for the step to resolve. The
+//! which removes the cell average's first-order error; with the laws that
+//! have no point modes of their own, each point then carries a contact mode
+//! and its entry is a located event, so no step straddles the jump. The
 //! tangential resultants use the points as quadrature nodes, which makes the
 //! power identity exact in the discrete model:
 //! `sum Q q_dot + F_c c_dot = -(normal and tangential contact powers)`.
@@ -48,6 +49,12 @@ pub enum TransientFriction {
 
 /// Point mode values of [`TransientFriction::CoulombSwitched`] as stored in the state.
 pub const MODE_STICK: f64 = 0.0;
+
+/// Contact modes of the points with point pressures and a law without
+/// modes of its own ([`LayerModel::carries_contact_modes`]): a free point
+/// ignores the pressure until its located entry sets it in contact.
+pub const CONTACT_FREE: f64 = 0.0;
+pub const CONTACT_IN: f64 = 1.0;
 
 /// Immutable description of the layer.
 #[derive(Debug, Clone)]
@@ -311,8 +318,14 @@ pub struct LayerWorkspace {
     coef_eps: Vec<f64>,
     coef_rate: Vec<f64>,
     coef_p: Vec<f64>,
-    /// `coef_p` rotated to rotor coordinates (point values only).
+    /// `coef_p` and `coef_eps` rotated to rotor coordinates (point values only).
     rot_p: Vec<f64>,
+    rot_eps: Vec<f64>,
+    /// `k_N eps` and `p` at every point's centre, whether a zone covers it
+    /// or not ([`LayerModel::point_normal_values`]): the contact modes' event
+    /// functions.
+    pub point_compression_pa: Vec<f64>,
+    pub point_field_pressure_pa: Vec<f64>,
     gram_p: Vec<f64>,
     gram_rate: Vec<f64>,
 }
@@ -414,6 +427,9 @@ impl LayerModel {
             coef_rate: vec![0.0; self.basis.dim()],
             coef_p: vec![0.0; self.basis.dim()],
             rot_p: vec![0.0; self.basis.dim()],
+            rot_eps: vec![0.0; self.basis.dim()],
+            point_compression_pa: vec![0.0; self.points],
+            point_field_pressure_pa: vec![0.0; self.points],
             gram_p: vec![0.0; self.basis.dim()],
             gram_rate: vec![0.0; self.basis.dim()],
         }
@@ -855,7 +871,7 @@ impl LayerModel {
             self.normal_forces(f, ws);
             lap.mark(&mut ws.profile, RhsStage::NormalForces);
         }
-        self.point_pressures(f, ws);
+        self.point_pressures(f, points.modes, ws);
         lap.mark(&mut ws.profile, RhsStage::PointPressures);
         self.point_friction_all(f, points, ws);
         lap.mark(&mut ws.profile, RhsStage::PointFriction);
@@ -1002,7 +1018,7 @@ impl LayerModel {
     /// the point centres take their antiderivatives from the centres' value
     /// rows against the folded coefficients (`moment_coefficients`), only
     /// the zone ends from the recurrence.
-    fn point_pressures(&self, f: &Fields, ws: &mut LayerWorkspace) {
+    fn point_pressures(&self, f: &Fields, modes: &[f64], ws: &mut LayerWorkspace) {
         let cd = f.rotor_speed_m_s;
         let kw = self.basis.wave_number();
         for (j, r) in ws.rot.iter_mut().enumerate() {
@@ -1011,6 +1027,10 @@ impl LayerModel {
         }
         let delta = self.spacing_m();
         ws.point_pressure_pa.iter_mut().for_each(|v| *v = 0.0);
+        if self.carries_contact_modes() {
+            self.point_values_by_mode(modes, ws);
+            return;
+        }
         if self.pressure_sampling == LayerPressure::Point {
             self.point_values(f, ws);
             return;
@@ -1051,6 +1071,74 @@ impl LayerModel {
                 }
                 k += 1;
             }
+        }
+    }
+
+    /// Whether the points carry contact modes in the state: point pressures
+    /// with a law that has no point modes of its own. A point's entry (its
+    /// pressure jumps by the Kelvin-Voigt term `k_N theta eps_dot`) is then a
+    /// located event, and the right-hand side is smooth inside every step.
+    pub fn carries_contact_modes(&self) -> bool {
+        self.pressure_sampling == LayerPressure::Point
+            && !matches!(self.friction, TransientFriction::CoulombSwitched { .. })
+    }
+
+    /// The contact modes' point pressures: a point in contact sees `max(p, 0)`
+    /// at its centre while its compression is positive; a free point sees
+    /// none, whatever covers it. Inside a step the modes are fixed, so each
+    /// point's pressure is continuous there: its entries and the openings
+    /// where the compression vanishes under pressure are the located events
+    /// ([`LayerModel::contact_mode_events`]), and a pressure exit reaches
+    /// zero continuously.
+    fn point_values_by_mode(&self, modes: &[f64], ws: &mut LayerWorkspace) {
+        rotate(&ws.coef_p, &ws.rot, &mut ws.rot_p);
+        rotate(&ws.coef_eps, &ws.rot, &mut ws.rot_eps);
+        let t = &self.point_rows;
+        for (i, &mode) in modes.iter().enumerate().take(self.points) {
+            if mode != CONTACT_IN {
+                continue;
+            }
+            let row = TrigRows::row(&t.value, t.width, i);
+            let (eps, p) = row_pair(&ws.rot_eps, &ws.rot_p, row);
+            ws.point_pressure_pa[i] = if eps > 0.0 { p.max(0.0) } else { 0.0 };
+        }
+    }
+
+    /// `k_N eps` and `p` at every point's centre into
+    /// `ws.point_compression_pa` and `ws.point_field_pressure_pa`, for the
+    /// contact modes' events (prepares the fields itself).
+    pub fn point_normal_values(&self, f: &Fields, ws: &mut LayerWorkspace) {
+        self.prepare(f, ws);
+        let kw = self.basis.wave_number();
+        for (j, r) in ws.rot.iter_mut().enumerate() {
+            let (sn, cs) = ((j + 1) as f64 * kw * f.rotor_position_m).sin_cos();
+            *r = (cs, sn);
+        }
+        rotate(&ws.coef_p, &ws.rot, &mut ws.rot_p);
+        rotate(&ws.coef_eps, &ws.rot, &mut ws.rot_eps);
+        let t = &self.point_rows;
+        for i in 0..self.points {
+            let row = TrigRows::row(&t.value, t.width, i);
+            let (eps, p) = row_pair(&ws.rot_eps, &ws.rot_p, row);
+            ws.point_compression_pa[i] = self.normal_stiffness_n_m3 * eps;
+            ws.point_field_pressure_pa[i] = p;
+        }
+    }
+
+    /// The contact modes' event functions after
+    /// [`LayerModel::point_normal_values`], each falling through zero at its
+    /// switch: a free point's `-min(k_N eps, p)` (it enters a zone), a point
+    /// in contact's `max(k_N eps, -p)` (its compression vanishes while the
+    /// pressure is positive, where its pressure would jump to zero; at a
+    /// pressure exit it stays positive).
+    pub fn contact_mode_events(&self, modes: &[f64], ws: &LayerWorkspace, g: &mut [f64]) {
+        for (i, (gi, &mode)) in g.iter_mut().zip(modes).enumerate() {
+            let (e, p) = (ws.point_compression_pa[i], ws.point_field_pressure_pa[i]);
+            *gi = if mode == CONTACT_IN {
+                e.max(-p)
+            } else {
+                -e.min(p)
+            };
         }
     }
 

@@ -276,16 +276,22 @@ fn hat_pressures_match_quadrature() {
     }
 }
 
-/// Point values (`LayerPressure::Point`): each point's pressure is the
-/// pressure field at its own centre where a zone covers it and zero
-/// elsewhere, for partial contact (zones wrapping the period's end at
-/// some rotor positions) and full contact; the recurrence at the lab
-/// position is the reference, so the two agree to round-off of the
-/// field's scale.
+/// Point values by zone coverage (`LayerPressure::Point` with the switched
+/// Coulomb law, whose points carry stick/slip modes instead of contact
+/// modes): each point's pressure is the pressure field at its own centre
+/// where a zone covers it and zero elsewhere, for partial contact (zones
+/// wrapping the period's end at some rotor positions) and full contact; the
+/// recurrence at the lab position is the reference, so the two agree to
+/// round-off of the field's scale.
 #[test]
 fn point_values_are_the_pressure_at_each_point() {
     let mut m = layer(48);
+    m.friction = TransientFriction::CoulombSwitched {
+        mu_static: 0.3,
+        mu_kinetic: 0.2,
+    };
     m.pressure_sampling = LayerPressure::Point;
+    assert!(!m.carries_contact_modes());
     let mut covered = 0;
     for (amp, c) in [(1e-6, 0.0123), (1e-6, -0.0571), (1e-9, -0.031)] {
         let (speed, ws) = evaluated_on_wave(&m, amp, c);
@@ -313,4 +319,62 @@ fn point_values_are_the_pressure_at_each_point() {
     }
     // Both cases met: points inside and outside the zones.
     assert!(covered > m.points && covered < 3 * m.points, "{covered}");
+}
+
+/// Contact modes (point pressures with the smoothed law): the event
+/// functions and the pressures they gate. A free point's function is
+/// `-min(k_N eps, p)`, negative exactly where a zone covers it (its entry
+/// is the fall through zero); a point in contact's is `max(k_N eps, -p)`,
+/// negative only where its compression is gone under a positive pressure.
+/// With every point in contact, each covered point's pressure is the field
+/// at its centre, and a point outside the zones sees none; with every
+/// point free, no point sees a pressure.
+#[test]
+fn contact_modes_gate_the_point_pressures_and_fall_at_their_switches() {
+    let mut m = layer(48);
+    m.pressure_sampling = LayerPressure::Point;
+    assert!(m.carries_contact_modes());
+    let n = m.basis.dim();
+    let (qs, vs, qr) = wave(n, 1e-6, FourierBasis::sin_index(2), 0.2);
+    let c = 0.0123;
+    let f = wave_fields(&qs, &vs, &qr, c);
+    let mut ws = m.workspace(n, n);
+    let shear = vec![0.0; m.points];
+    m.point_normal_values(&f, &mut ws);
+    let (eps, p) = (
+        ws.point_compression_pa.clone(),
+        ws.point_field_pressure_pa.clone(),
+    );
+    let scale = 4e13 * (1e-6 + 1.7e-8);
+    let mut g = vec![0.0; m.points];
+    m.contact_mode_events(&vec![CONTACT_FREE; m.points], &ws, &mut g);
+    let mut covered = 0;
+    for i in 0..m.points {
+        let x = m.point_position(i, c);
+        let np = m.normal_at(&ws, f.rotor_speed_m_s, x);
+        assert!((eps[i] - 4e13 * np.eps).abs() < 1e-12 * scale, "point {i}");
+        assert!((p[i] - np.pressure).abs() < 1e-12 * scale, "point {i}");
+        assert_eq!(g[i] < 0.0, eps[i].min(p[i]) > 0.0, "free point {i}");
+        covered += usize::from(g[i] < 0.0);
+    }
+    assert!(covered > 0 && covered < m.points, "{covered}");
+    m.contact_mode_events(&vec![CONTACT_IN; m.points], &ws, &mut g);
+    for i in 0..m.points {
+        assert_eq!(
+            g[i] < 0.0,
+            eps[i] < 0.0 && p[i] > 0.0,
+            "point {i} in contact"
+        );
+    }
+    m.evaluate_with_modes(&f, &shear, &vec![CONTACT_IN; m.points], &mut ws);
+    for i in 0..m.points {
+        let want = if eps[i] > 0.0 { p[i].max(0.0) } else { 0.0 };
+        assert!(
+            (ws.point_pressure_pa[i] - want).abs() < 1e-12 * scale,
+            "point {i}"
+        );
+    }
+    m.evaluate_with_modes(&f, &shear, &vec![CONTACT_FREE; m.points], &mut ws);
+    assert!(ws.point_pressure_pa.iter().all(|&v| v == 0.0));
+    assert_eq!(ws.contact_points, 0);
 }

@@ -32,12 +32,17 @@ fn assert_one_line_error(name: &str, toml: &str, fragments: &[&str]) {
         vec!["scenario", "check", path.to_str().unwrap()],
     ] {
         let (code, err) = run(&cmd);
-        assert_eq!(code, 2, "{name}: exit code for {cmd:?}; stderr: {err}");
-        let lines: Vec<_> = err.lines().collect();
-        assert_eq!(lines.len(), 1, "{name}: one line expected, got {err:?}");
-        for f in fragments {
-            assert!(lines[0].contains(f), "{name}: {:?} lacks {f:?}", lines[0]);
-        }
+        assert_single_line(&format!("{name} {cmd:?}"), code, &err, fragments);
+    }
+}
+
+/// Exit code 2 and a single stderr line containing every fragment.
+fn assert_single_line(what: &str, code: i32, err: &str, fragments: &[&str]) {
+    assert_eq!(code, 2, "{what}: exit code; stderr: {err}");
+    let lines: Vec<_> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "{what}: one line expected, got {err:?}");
+    for f in fragments {
+        assert!(lines[0].contains(f), "{what}: {:?} lacks {f:?}", lines[0]);
     }
 }
 
@@ -314,4 +319,33 @@ fn a_closed_stdout_ends_usm_quietly() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     // SIGPIPE is signal 13 on Linux and the BSDs.
     assert_eq!(out.status.signal(), Some(13), "{:?}", out.status);
+}
+
+/// `usm bench`'s layer options: one line naming the option, the value and
+/// what is allowed, before any run; and `simulation.layer_pressure` in a
+/// scenario names the allowed values.
+#[test]
+fn bench_layer_options_and_the_layer_pressure_key() {
+    for (args, fragments) in [
+        (
+            vec!["bench", "--layer-pressure", "smeared"],
+            vec!["--layer-pressure = smeared", "cell or point"],
+        ),
+        (
+            vec!["bench", "--layer-points-per-wave", "4"],
+            vec!["--layer-points-per-wave = 4", ">= 8"],
+        ),
+    ] {
+        let (code, err) = run(&args);
+        assert_single_line(&format!("{args:?}"), code, &err, &fragments);
+    }
+    assert_one_line_error(
+        "layer_pressure.toml",
+        "[simulation]\nlayer_pressure = \"pointy\"\n",
+        &[
+            "unknown variant `pointy`",
+            "`cell` or `point`",
+            "layer_pressure.toml:2",
+        ],
+    );
 }

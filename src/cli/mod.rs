@@ -152,11 +152,16 @@ struct BenchArgs {
     /// doubling (second order gives 4; the target is 3.5). About 80 seconds.
     #[arg(long)]
     convergence: bool,
-    /// The pressure the layer points see in `--convergence`: cell (the
-    /// hat average over each point's cell, the default) or point (the value
-    /// at the point; the 1,024-point reference then takes about 3 minutes).
+    /// The pressure the layer points see (`simulation.layer_pressure`): cell
+    /// (the hat average over each point's cell, the default) or point (the
+    /// value at the point; with `--convergence` the 1,024-point reference then
+    /// takes about 3 minutes). `--targets` measures the defaults.
     #[arg(long, default_value = "cell")]
     layer_pressure: String,
+    /// Layer points per wavelength of the benchmark runs (default 64; not
+    /// with `--convergence`, which sets its own, or `--targets`).
+    #[arg(long)]
+    layer_points_per_wave: Option<u32>,
 }
 
 #[derive(Args, Debug)]
@@ -659,11 +664,21 @@ fn bench_command(args: BenchArgs) -> Result<(), CliError> {
     }
     let (law, duration_s) = (&args.law, args.duration_s);
     let law_name = bench::parse_law(law).map_err(CliError::Input)?;
+    let pressure = bench::parse_layer_pressure(&args.layer_pressure).map_err(CliError::Input)?;
     if args.convergence {
-        let pressure =
-            bench::parse_layer_pressure(&args.layer_pressure).map_err(CliError::Input)?;
         return bench_convergence(law_name, law, scheme_or_default, pressure);
     }
+    if let Some(p) = args.layer_points_per_wave {
+        if p < 8 {
+            return Err(CliError::Input(format!(
+                "--layer-points-per-wave = {p}: must be an integer >= 8"
+            )));
+        }
+    }
+    let layer = bench::LayerSetting {
+        points_per_wave: args.layer_points_per_wave,
+        pressure,
+    };
     let scheme = scheme_or_default;
     let reference = args
         .compare
@@ -672,22 +687,27 @@ fn bench_command(args: BenchArgs) -> Result<(), CliError> {
         .map_err(CliError::Input)?;
     let sc = bench::scenario(law_name).map_err(CliError::Input)?;
     let model = Model::build(&sc).map_err(input)?;
+    let points = layer.points_per_wave.map_or(
+        crate::sim::RunOptions::from_model(&model).layer_points,
+        |p| p as usize * model.geometry.n_waves,
+    );
     println!(
-        "usm bench: usr60-dragging, n_waves = {}, N = {}, {} layer points, law {law}, {:.3} ms",
+        "usm bench: usr60-dragging, n_waves = {}, N = {}, {points} layer points ({} pressures), law {law}, {:.3} ms",
         model.geometry.n_waves,
         model.stator_basis.harmonics,
-        crate::sim::RunOptions::from_model(&model).layer_points,
+        crate::scenario::layer_pressure_name(pressure),
         duration_s * 1e3
     );
     let reference_run = match reference {
         Some(r) => {
-            let run = bench::run_one(law_name, r, duration_s, None).map_err(CliError::Runtime)?;
+            let run = bench::run_with_points(law_name, r, duration_s, None, layer)
+                .map_err(CliError::Runtime)?;
             print!("{}", bench::describe(&run));
             Some(run)
         }
         None => None,
     };
-    let run = bench::run_one(law_name, scheme, duration_s, args.relative_tolerance)
+    let run = bench::run_with_points(law_name, scheme, duration_s, args.relative_tolerance, layer)
         .map_err(CliError::Runtime)?;
     print!("{}", bench::describe(&run));
     if let Some(reference_run) = &reference_run {

@@ -370,14 +370,12 @@ impl<'m> MotorSystem<'m> {
     }
 
     /// Initial state: the static equilibrium (all deviations zero, rotor at
-    /// rest, every layer point sticking: mode 0).
-    /// The scenario's `[initial]` state (rest by default): the seeded random
-    /// perturbation on every harmonic but the operating one (stator first,
-    /// then rotor, harmonics in increasing order, one random phase each),
-    /// plus the explicit modal displacements and velocities.
-    /// The start state of a run from rest: the scenario's initial section
-    /// (seeded perturbation, initial modes and rotor speed), and the contact
-    /// modes of the points a zone covers there.
+    /// rest, every layer point sticking: mode 0; with contact modes, in
+    /// contact where a zone covers it). The scenario's `[initial]` state
+    /// (rest by default): the seeded random perturbation on every harmonic
+    /// but the operating one (stator first, then rotor, harmonics in
+    /// increasing order, one random phase each), plus the explicit modal
+    /// displacements and velocities.
     pub fn initial_state(&mut self) -> Vec<f64> {
         use rand_chacha::rand_core::{Rng, SeedableRng};
         let mut y = vec![0.0; self.layout.dim()];

@@ -1020,11 +1020,7 @@ impl LayerModel {
     /// the zone ends from the recurrence.
     fn point_pressures(&self, f: &Fields, modes: &[f64], ws: &mut LayerWorkspace) {
         let cd = f.rotor_speed_m_s;
-        let kw = self.basis.wave_number();
-        for (j, r) in ws.rot.iter_mut().enumerate() {
-            let (sn, cs) = ((j + 1) as f64 * kw * f.rotor_position_m).sin_cos();
-            *r = (cs, sn);
-        }
+        self.set_rotation(f.rotor_position_m, ws);
         let delta = self.spacing_m();
         ws.point_pressure_pa.iter_mut().for_each(|v| *v = 0.0);
         if self.carries_contact_modes() {
@@ -1074,6 +1070,17 @@ impl LayerModel {
         }
     }
 
+    /// `ws.rot`: each harmonic's `(cos, sin)` of the rotor position, which
+    /// `rotate` turns lab coefficients into rotor coordinates with.
+    #[inline]
+    fn set_rotation(&self, rotor_position_m: f64, ws: &mut LayerWorkspace) {
+        let kw = self.basis.wave_number();
+        for (j, r) in ws.rot.iter_mut().enumerate() {
+            let (sn, cs) = ((j + 1) as f64 * kw * rotor_position_m).sin_cos();
+            *r = (cs, sn);
+        }
+    }
+
     /// Whether the points carry contact modes in the state: point pressures
     /// with a law that has no point modes of its own. A point's entry (its
     /// pressure jumps by the Kelvin-Voigt term `k_N theta eps_dot`) is then a
@@ -1109,11 +1116,7 @@ impl LayerModel {
     /// contact modes' events (prepares the fields itself).
     pub fn point_normal_values(&self, f: &Fields, ws: &mut LayerWorkspace) {
         self.prepare(f, ws);
-        let kw = self.basis.wave_number();
-        for (j, r) in ws.rot.iter_mut().enumerate() {
-            let (sn, cs) = ((j + 1) as f64 * kw * f.rotor_position_m).sin_cos();
-            *r = (cs, sn);
-        }
+        self.set_rotation(f.rotor_position_m, ws);
         rotate(&ws.coef_p, &ws.rot, &mut ws.rot_p);
         rotate(&ws.coef_eps, &ws.rot, &mut ws.rot_eps);
         let t = &self.point_rows;

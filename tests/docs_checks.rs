@@ -421,6 +421,32 @@ fn the_scenario_reference_is_the_programs() {
     .unwrap();
 }
 
+/// docs/reference/mcap.md names every field of every topic's schema in the
+/// topic's own section.
+#[test]
+fn the_mcap_reference_names_every_field() {
+    let text = std::fs::read_to_string("docs/reference/mcap.md").unwrap();
+    let mut missing = Vec::new();
+    for (topic, fields) in usm::sim::topic_fields() {
+        let heading = format!("## `{topic}`");
+        let Some(start) = text.find(&heading) else {
+            missing.push(format!("no section {heading}"));
+            continue;
+        };
+        let body = &text[start + heading.len()..];
+        let section = &body[..body.find("\n## ").unwrap_or(body.len())];
+        for field in fields {
+            if !section.contains(&format!("`{field}`")) {
+                missing.push(format!("{topic}: `{field}`"));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "docs/reference/mcap.md lacks {missing:?}"
+    );
+}
+
 /// Every command whose `--help` docs/reference/cli.md carries.
 const COMMANDS: &[&[&str]] = &[
     &[],

@@ -49,3 +49,65 @@ fn the_steady_state_is_a_fixed_point_of_the_slow_flow() {
         );
     }
 }
+
+/// `usm run --engine envelope` from the steady state (its `[initial]`
+/// section): the lab-frame topics are the steady motion turned by the
+/// drive's phase. Every sample's speed and operating amplitude equal the
+/// steady engine's to 1e-6 (the fixed point, as above), the instantaneous
+/// input power `V_A i_A + V_B i_B` of the reconstructed currents equals the
+/// steady engine's active power from its current phasors to 1e-6 (a
+/// travelling wave's two phases carry a constant power: a wrong sense of
+/// rotation or phase of the reconstruction breaks it at first order), and
+/// the energy balance closes to the scenario's bound.
+#[test]
+fn the_recorded_envelope_run_is_the_steady_motion_in_the_lab_frame() {
+    let base = rig_under_load();
+    let model = Model::build(&base).unwrap();
+    let op = OperatingPoint::from_scenario(&base);
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let steady = solver.solve_swept_down(&op, 3000.0).unwrap();
+    let mut sc = steady.scenario(&base);
+    sc.simulation.engine = usm::scenario::SimulationEngine::Envelope;
+    let model = Model::build(&sc).unwrap();
+    let mut options = usm::sim::RunOptions::from_model(&model);
+    options.duration_s = 2e-4;
+    options.show_progress = false;
+    let path = std::env::temp_dir().join(format!("usm-envelope-lab-{}.mcap", std::process::id()));
+    let summary = usm::sim::run(&model, &options, &path).unwrap();
+    assert_eq!(summary.status, "completed");
+    let r = &steady.report;
+    let read = |topic: &str| usm::record::read_messages(&path, topic).unwrap();
+    let (rotor, electrical, modes) = (
+        read("/rotor/state"),
+        read("/electrical"),
+        read("/stator/modes"),
+    );
+    assert_eq!(rotor.len() as u64, summary.samples);
+    let mut worst = (0.0_f64, 0.0_f64, 0.0_f64);
+    for ((_, rs), ((_, el), (_, md))) in rotor.iter().zip(electrical.iter().zip(&modes)) {
+        let speed = rs["speed_rpm"].as_f64().unwrap();
+        let power = el["input_power_w"].as_f64().unwrap();
+        let amplitude = md["operating_amplitude_m"].as_f64().unwrap();
+        worst.0 = worst.0.max((speed / r.speed_rpm - 1.0).abs());
+        worst.1 = worst.1.max((power / r.active_power_w - 1.0).abs());
+        worst.2 = worst
+            .2
+            .max((amplitude / r.operating_amplitude_m - 1.0).abs());
+    }
+    eprintln!(
+        "speed {:.3e}, input power {:.3e}, amplitude {:.3e}; balance {:.3e} (worst {:.3e}); {} samples",
+        worst.0, worst.1, worst.2, summary.energy_balance_residual, summary.energy_balance_worst, summary.samples
+    );
+    let envelope = read("/envelope");
+    assert!(!envelope.is_empty());
+    let _ = std::fs::remove_file(&path);
+    assert!(
+        worst.0 <= 1e-6 && worst.1 <= 1e-6 && worst.2 <= 1e-6,
+        "{worst:?}"
+    );
+    assert!(
+        summary.energy_balance_worst <= sc.simulation.balance_tolerance,
+        "{}",
+        summary.energy_balance_worst
+    );
+}

@@ -116,6 +116,11 @@ struct RunArgs {
     /// Motor time of the checkpoint to start from (the last at or before it).
     #[arg(long, requires = "from")]
     at: Option<f64>,
+    /// The transient engine (default: the scenario's simulation.engine):
+    /// material_point resolves every carrier period and layer point;
+    /// envelope integrates the operating wave's slow flow (docs/envelope.md).
+    #[arg(long, value_enum)]
+    engine: Option<crate::scenario::SimulationEngine>,
 }
 
 #[derive(Args, Debug)]
@@ -444,6 +449,9 @@ fn run_options(model: &Model, args: &RunArgs) -> Result<crate::sim::RunOptions, 
         options.layer_points = p;
     }
     options.show_progress = !args.quiet;
+    if let Some(engine) = args.engine {
+        options.engine = engine;
+    }
     if let Some(file) = &args.from {
         if let Some(t) = args.at {
             if !(t.is_finite() && t >= 0.0) {
@@ -911,7 +919,19 @@ fn print_summary(s: &crate::sim::RunSummary) {
         s.energy_balance_residual
     );
     println!("  samples             {:10} -> {}", s.samples, s.output);
-    if let Some(at) = s.balance_exceeded_at_s {
+    if s.engine == "envelope" {
+        println!(
+            "  averaging error     {:10.2e} at most (the neglected inertia of the operating wave's change against the retained; warns above {})",
+            s.averaging_error_worst,
+            crate::envelope::AVERAGING_WARNING
+        );
+        if s.energy_balance_worst > s.balance_tolerance {
+            println!(
+                "note: the envelope's energy balance reached {:.2e} of the energy supplied: the averaged flow closes it to the order of its averaging error, not to simulation.balance_tolerance (docs/envelope.md)",
+                s.energy_balance_worst
+            );
+        }
+    } else if let Some(at) = s.balance_exceeded_at_s {
         println!(
             "warning: the energy balance exceeded simulation.balance_tolerance = {:e} first at t = {:.6e} s (worst {:.2e}): the run is not accurate from there; tighten simulation.relative_tolerance or see the README's known limitations",
             s.balance_tolerance, at, s.energy_balance_worst

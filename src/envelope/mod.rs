@@ -25,25 +25,32 @@
 //! Harmonics not locked to the drive (the parametric pair) are not states;
 //! the drive must be a pure travelling wave (equal voltages, phase 0 or
 //! 180 deg). Derivation, assumptions and validation: docs/envelope.md.
+//!
+//! [`run`] returns the envelope's samples; [`record::run`] (`usm run
+//! --engine envelope`) writes the material-point engine's MCAP topics from
+//! the lab-frame fields the envelope reconstructs ([`lab`]), and `/envelope`.
 
-use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+mod flow;
+pub mod lab;
+pub mod record;
+
 use serde::Serialize;
 
-use crate::integrate::{Integrator, Method, Observer, OdeSystem, Settings, Tolerance};
+use crate::contact::ContactSummary;
+use crate::integrate::{Integrator, Method, Observer, Settings, Tolerance};
 use crate::model::{FourierBasis, Model};
-use crate::scenario::Quantity;
-use crate::sim::drive::{Excitation, Signal};
-use crate::sim::system::{drive_from_scenario, Load};
-use crate::steady::{
-    Eval, Frame, OperatingPoint, SteadyLoad, SteadyOptions, SteadySolver, NOISE_FLOOR_TOLERANCE,
-};
+use crate::sim::system::Load;
+use crate::steady::SteadyState;
+use flow::{SlowFlow, ROTOR_SPEED};
 
 /// Settings of an envelope run.
 #[derive(Debug, Clone)]
 pub struct EnvelopeOptions {
     pub duration_s: f64,
-    /// Spacing of the recorded samples (s); also the largest step.
+    /// Spacing of the recorded samples (s).
     pub sample_interval_s: f64,
+    /// The largest step (s).
+    pub max_step_s: f64,
     /// Relative tolerance of the slow flow's steps.
     pub relative_tolerance: f64,
     /// A steady engine's unknowns to start from ([`crate::steady::SteadyState::unknowns`]),
@@ -52,11 +59,12 @@ pub struct EnvelopeOptions {
 }
 
 impl EnvelopeOptions {
-    /// The scenario's duration, a sample every 0.1 ms, rtol 1e-6.
+    /// The scenario's duration, a sample and at most a step every 0.1 ms, rtol 1e-6.
     pub fn from_model(model: &Model) -> Self {
         EnvelopeOptions {
             duration_s: model.scenario.simulation.duration_s,
             sample_interval_s: 1e-4,
+            max_step_s: 1e-4,
             relative_tolerance: 1e-6,
             start_unknowns: None,
         }
@@ -86,276 +94,316 @@ pub struct EnvelopeRun {
     pub contact_evaluations: usize,
     /// Jacobians of the quasi-static coordinates computed.
     pub jacobians: usize,
+    /// The largest averaging error estimate of the run ([`StepEnd::averaging_error`]).
+    pub averaging_error: f64,
 }
 
-/// Indices of the operating pair among the steady unknowns (the stator's
-/// coordinates start `[constant, cos n, sin n, ...]`).
-const SLOW: [usize; 2] = [1, 2];
-
-/// Chord iterations before the Jacobian is recomputed, and recomputations
-/// before the solve fails.
-const CHORD_ITERATIONS: usize = 25;
-const JACOBIAN_REFRESHES: usize = 3;
-
-/// The slow flow as an ODE: `y = [Q_cos, Q_sin]`, then the rotor's speed
-/// (m/s, the model's `c_dot`) under a torque load.
-struct SlowFlow<'s, 'm> {
-    solver: &'s mut SteadySolver<'m>,
-    excitation: Excitation,
-    load: Load,
-    preload_n: Signal,
-    /// The steady unknowns; the quasi-static ones are solved in place.
-    x: Vec<f64>,
-    fast: Vec<usize>,
-    chord: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
-    rigid_mass_kg: f64,
-    jacobians: usize,
-    ev: Eval,
-    /// The quasi-static rows' residual, then the chord step (reused).
-    step: DVector<f64>,
-    error: Option<String>,
+/// The envelope at the end of an accepted step: the slow state, its rate,
+/// and the steady engine's report of the quasi-static solution there.
+#[derive(Debug, Clone)]
+pub struct StepEnd {
+    pub t_s: f64,
+    /// `[Q_cos, Q_sin, c, (c_dot)]` (m, m, m, m/s).
+    pub y: Vec<f64>,
+    pub dydt: Vec<f64>,
+    pub state: SteadyState,
+    pub contact: ContactSummary,
+    /// `|Q''| / (2 Omega |Q'|)` over the step: the neglected inertia of the
+    /// operating pair against the retained one (0 at the first record).
+    pub averaging_error: f64,
+    /// Contact solves since the previous step end.
+    pub contact_solves: usize,
 }
 
-impl SlowFlow<'_, '_> {
-    fn operating_point(&self, t: f64) -> OperatingPoint {
-        let e = &self.excitation;
-        OperatingPoint {
-            frequency_hz: e.frequency_hz.value(t),
-            voltage_a_v: e.voltage_a_v.value(t),
-            voltage_b_v: e.voltage_b_v.value(t),
-            phase_deg: e.phase_deg.value(t),
-            preload_n: self.preload_n.value(t),
-            load: match &self.load {
-                Load::Torque(s) => SteadyLoad::Torque {
-                    torque_nm: s.value(t),
-                },
-                Load::Speed(s) => SteadyLoad::Speed {
-                    speed_rpm: s.value(t),
-                },
-            },
-        }
+impl StepEnd {
+    /// Rotor speed in rpm (motor convention).
+    pub fn speed_rpm(&self) -> f64 {
+        self.state.report.speed_rpm
     }
+}
 
-    fn speed_state(&self) -> bool {
-        matches!(self.load, Load::Torque(_))
-    }
+/// Above this averaging error estimate the run warns (the neglected
+/// inertia is then 5 % of the retained).
+pub const AVERAGING_WARNING: f64 = 0.05;
 
-    /// Solves `R = 0` for the quasi-static coordinates with the slow ones
-    /// held: chord Newton from the last solution, the Jacobian recomputed
-    /// when the iteration stalls.
-    fn solve_quasi_static(&mut self, fr: &Frame) -> Result<(), String> {
-        let nf = self.fast.len();
-        for refresh in 0..=JACOBIAN_REFRESHES {
-            if self.chord.is_none() || refresh > 0 {
-                self.solver
-                    .wave_frame_residual(fr, &self.x, &mut self.ev)
-                    .map_err(|e| e.to_string())?;
-                let jac = self
-                    .solver
-                    .wave_frame_jacobian(fr, &self.x, &self.ev)
-                    .map_err(|e| e.to_string())?;
-                let fast = &self.fast;
-                let j = DMatrix::from_fn(nf, nf, |a, b| jac[(fast[a], fast[b])]);
-                self.chord = Some(j.lu());
-                self.jacobians += 1;
+/// The warning a run gives past [`AVERAGING_WARNING`].
+pub fn averaging_warning(error: f64, t_s: f64) -> String {
+    format!(
+        "the envelope's averaging error reaches {error:.3} at t = {t_s:.6e} s (above {AVERAGING_WARNING}): the operating wave changes too fast for the averaged flow; run the material-point engine (simulation.engine = \"material_point\"), and use usm steady --stability for whether a state is unstable to modes the envelope does not carry"
+    )
+}
+
+/// The slow flow, its integrator and the last step end.
+pub struct Engine<'m> {
+    flow: SlowFlow<'m>,
+    integrator: Integrator,
+    end_s: f64,
+    y0: Vec<f64>,
+    started: bool,
+    last: Option<StepEnd>,
+    solves_at_last: usize,
+}
+
+impl<'m> Engine<'m> {
+    /// The engine of `model`'s scenario from rest (the static state, the
+    /// rotor at the scenario's initial speed under a torque load) or from
+    /// `options.start_unknowns`, sampling every `options.sample_interval_s`.
+    pub fn new(model: &'m Model, options: &EnvelopeOptions) -> Result<Self, String> {
+        let solver = flow::solver(model)?;
+        let nu = solver.unknown_count();
+        let x = match &options.start_unknowns {
+            Some(u) if u.len() == nu => u.clone(),
+            Some(u) => {
+                return Err(format!(
+                    "envelope start: {} unknowns where the model has {nu}",
+                    u.len()
+                ))
             }
-            for _ in 0..CHORD_ITERATIONS {
-                self.solver
-                    .wave_frame_residual(fr, &self.x, &mut self.ev)
-                    .map_err(|e| e.to_string())?;
-                let ev = &self.ev;
-                let worst = self
-                    .fast
-                    .iter()
-                    .map(|&i| (ev.r[i] / ev.scale[i]).abs())
-                    .fold(0.0, f64::max);
-                // The contact solver's resultants carry about 1e-10 of
-                // round-off: its noise floor ends the iteration.
-                if worst <= NOISE_FLOOR_TOLERANCE {
-                    return Ok(());
-                }
-                for (a, &i) in self.fast.iter().enumerate() {
-                    self.step[a] = -ev.r[i];
-                }
-                let Some(lu) = self.chord.as_ref() else {
-                    break;
-                };
-                if !lu.solve_mut(&mut self.step) {
-                    break;
-                }
-                for (a, &i) in self.fast.iter().enumerate() {
-                    self.x[i] += self.step[a];
-                }
-            }
+            None => initial_unknowns(model, &solver)?,
+        };
+        let rpm_per_m_s = 1.0 / solver.speed_m_s_from_rpm(1.0);
+        let flow = SlowFlow::new(solver, x);
+        let y0 = flow.initial_state();
+        let mut settings =
+            Settings::new(Method::Dopri5).with_sampling_interval(0.0, options.sample_interval_s);
+        // Amplitudes to 1e-6 of a micron, the position to a nanometre, the
+        // speed to 1e-6 of 1 rpm.
+        let mut atol = vec![1e-12, 1e-12, 1e-9];
+        if flow.speed_state() {
+            atol.push(1e-6 * rpm_per_m_s.recip().abs());
         }
-        Err("the quasi-static harmonics did not converge".into())
+        settings.rtol = Tolerance::Scalar(options.relative_tolerance);
+        settings.atol = Tolerance::PerComponent(atol);
+        settings.h_max = options.max_step_s;
+        // One accepted step per call: each step end's quasi-static solution
+        // is then the flow's last (DOPRI5's last stage is at the step end).
+        settings.pause_after_accepted = 1;
+        Ok(Engine {
+            flow,
+            integrator: Integrator::new(settings),
+            end_s: options.duration_s,
+            y0,
+            started: false,
+            last: None,
+            solves_at_last: 0,
+        })
     }
 
-    /// `(2 M Omega + D)` on the operating pair, with `Omega (a, b) = (-w b, w a)`.
-    fn slow_operator(&self, fr: &Frame) -> Matrix2<f64> {
-        let model = self.solver.model;
-        let m = &model.stator_matrices;
-        let coords = self.solver.stator_coordinates();
-        let (c, s) = (coords[SLOW[0]], coords[SLOW[1]]);
-        let w =
-            fr.wave_speed * FourierBasis::harmonic_of(c) as f64 * model.stator_basis.wave_number();
-        Matrix2::new(
-            m.damping[(c, c)] + 2.0 * m.mass[(c, s)] * w,
-            m.damping[(c, s)] - 2.0 * m.mass[(c, c)] * w,
-            m.damping[(s, c)] + 2.0 * m.mass[(s, s)] * w,
-            m.damping[(s, s)] - 2.0 * m.mass[(s, c)] * w,
+    /// The scenario's excitation and load (as the material-point engine's).
+    pub fn drive(&self) -> (&crate::sim::drive::Excitation, &Load) {
+        (&self.flow.excitation, &self.flow.load)
+    }
+
+    /// Contact solves, Jacobians and the integrator's counters so far.
+    pub fn cost(&self) -> (usize, usize, &crate::integrate::Stats) {
+        (
+            self.flow.solver.contact_evaluations(),
+            self.flow.jacobians,
+            self.integrator.total_stats(),
         )
     }
 
-    fn derivative(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), String> {
-        let op = self.operating_point(t);
-        let fr = self.solver.frame(&op).map_err(|e| e.to_string())?;
-        let last = self.x.len() - 1;
-        self.x[SLOW[0]] = y[0];
-        self.x[SLOW[1]] = y[1];
-        self.x[last] = match op.load {
-            SteadyLoad::Torque { .. } => y[2],
-            SteadyLoad::Speed { speed_rpm } => self.solver.speed_m_s_from_rpm(speed_rpm),
-        };
-        self.solve_quasi_static(&fr)?;
-        let r = Vector2::new(self.ev.r[SLOW[0]], self.ev.r[SLOW[1]]);
-        let rate = self
-            .slow_operator(&fr)
-            .lu()
-            .solve(&(-r))
-            .ok_or("singular slow operator")?;
-        dydt[0] = rate[0];
-        dydt[1] = rate[1];
-        if self.speed_state() {
-            // The rigid rotor's row is `F_rigid + F_load`: its acceleration.
-            dydt[2] = self.ev.r[last] / self.rigid_mass_kg;
-        }
-        Ok(())
-    }
-}
-
-impl OdeSystem for SlowFlow<'_, '_> {
-    fn dim(&self) -> usize {
-        if self.speed_state() {
-            3
+    /// The time reached (s).
+    pub fn time(&self) -> f64 {
+        if self.started {
+            self.integrator.time()
         } else {
-            2
+            0.0
         }
     }
 
-    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) {
-        if let Err(e) = self.derivative(t, y, dydt) {
-            // The integrator stops on the non-finite derivative; the
-            // reason is reported with it.
-            self.error.get_or_insert(format!("{e} at t = {t:.6e} s"));
-            dydt.iter_mut().for_each(|v| *v = f64::NAN);
-        }
+    /// Whether the run has reached its end.
+    pub fn finished(&self) -> bool {
+        self.started && self.integrator.time() >= self.end_s
     }
-}
 
-struct Recorder<'a> {
-    samples: Vec<EnvelopeSample>,
-    excitation: &'a Excitation,
-    load: &'a Load,
-    rpm_per_m_s: f64,
-}
+    /// The record at the start, before any step.
+    pub fn start(&mut self) -> Result<StepEnd, String> {
+        let y0 = self.y0.clone();
+        self.flow.evaluate_at(0.0, &y0)?;
+        let end = self.step_end(0.0);
+        self.last = Some(end.clone());
+        Ok(end)
+    }
 
-impl Observer for Recorder<'_> {
-    fn on_sample(&mut self, t: f64, y: &[f64]) {
-        let speed_rpm = match self.load {
-            Load::Torque(_) => y[2] * self.rpm_per_m_s,
-            Load::Speed(s) => s.value(t),
+    /// Integrates one accepted step, the samples it passes to `observer`;
+    /// returns the step's end.
+    pub fn step<O: Observer>(&mut self, observer: &mut O) -> Result<StepEnd, String> {
+        let result = if self.started {
+            self.integrator
+                .continue_to(&mut self.flow, self.end_s, observer)
+        } else {
+            self.started = true;
+            let y0 = self.y0.clone();
+            self.integrator
+                .integrate(&mut self.flow, 0.0, &y0, self.end_s, observer)
         };
-        self.samples.push(EnvelopeSample {
+        if let Err(e) = result {
+            return Err(match self.flow.error.take() {
+                Some(reason) => format!("envelope engine: {reason}"),
+                None => format!("envelope engine: {e}"),
+            });
+        }
+        let t = self.integrator.time();
+        let y = self.integrator.state().to_vec();
+        self.flow.evaluate_at(t, &y)?;
+        let end = self.step_end(t);
+        self.last = Some(end.clone());
+        Ok(end)
+    }
+
+    fn step_end(&mut self, t: f64) -> StepEnd {
+        let state = self.flow.state();
+        let contact = self.flow.solver.last_contact_summary();
+        let solves = self.flow.solver.contact_evaluations();
+        let dydt = self.flow.last_dydt.clone();
+        let averaging_error = match &self.last {
+            Some(prev) if t > prev.t_s => {
+                let omega = 2.0 * std::f64::consts::PI * state.point.frequency_hz;
+                let rate = dydt[0].hypot(dydt[1]);
+                let second =
+                    (dydt[0] - prev.dydt[0]).hypot(dydt[1] - prev.dydt[1]) / (t - prev.t_s);
+                // A pair at rest to the integration's noise has no averaging error.
+                let amplitude = self.flow.last_y[0].hypot(self.flow.last_y[1]);
+                if rate <= 1e-9 * omega * amplitude {
+                    0.0
+                } else {
+                    second / (2.0 * omega * rate)
+                }
+            }
+            _ => 0.0,
+        };
+        let end = StepEnd {
             t_s: t,
-            frequency_hz: self.excitation.frequency_hz.value(t),
-            operating_amplitude_m: y[0].hypot(y[1]),
-            operating_phase_rad: y[1].atan2(y[0]),
-            speed_rpm,
-        });
+            y: self.flow.last_y.clone(),
+            dydt,
+            state,
+            contact,
+            averaging_error,
+            contact_solves: solves - self.solves_at_last,
+        };
+        self.solves_at_last = solves;
+        end
+    }
+}
+
+/// The note a run gives when the scenario seeds a perturbation.
+pub fn perturbation_note(model: &Model) -> Option<String> {
+    let p = model.scenario.initial.perturbation_m;
+    (p != 0.0).then(|| format!(
+        "initial.perturbation_m = {p:e} is not applied: the envelope engine carries only the harmonics locked to the drive (the material-point engine seeds the others)"
+    ))
+}
+
+/// The wave-frame unknowns of the scenario's `[initial]` state: its
+/// harmonics turned back by the drive's start phase (a stationary pattern:
+/// its velocities are the pattern's travel, so the given ones are not
+/// used), the rotor at its initial speed. Without modes: the static state.
+fn initial_unknowns(
+    model: &Model,
+    solver: &crate::steady::SteadySolver,
+) -> Result<Vec<f64>, String> {
+    let init = &model.scenario.initial;
+    let nu = solver.unknown_count();
+    let mut x = vec![0.0; nu];
+    x[nu - 1] = solver.speed_m_s_from_rpm(init.rotor_speed_rpm);
+    if init.stator.is_empty() && init.rotor.is_empty() {
+        return Ok(x);
+    }
+    let op = crate::steady::OperatingPoint::from_scenario(&model.scenario);
+    let direction = solver.frame(&op).map_err(|e| e.to_string())?.direction;
+    let n = model.geometry.n_waves;
+    let start_rad = model.scenario.excitation.start_phase_deg.to_radians();
+    let ns = solver.stator_coordinates().len();
+    for (body, modes, coords, offset) in [
+        ("stator", &init.stator, solver.stator_coordinates(), 0),
+        ("rotor", &init.rotor, solver.rotor_coordinates(), ns),
+    ] {
+        for mode in modes {
+            let j = mode.harmonic as usize;
+            if j % n != 0 {
+                return Err(format!(
+                    "initial.{body} harmonic {j}: the envelope engine carries only the operating family (multiples of n_waves = {n}); run the material-point engine (simulation.engine = \"material_point\")"
+                ));
+            }
+            let (sn, cs) = (-direction * j as f64 * start_rad / n as f64).sin_cos();
+            let (a, b) = (mode.cos_m, mode.sin_m);
+            let (wa, wb) = (a * cs - b * sn, a * sn + b * cs);
+            for (k, &i) in coords.iter().enumerate() {
+                if FourierBasis::harmonic_of(i) != j {
+                    continue;
+                }
+                x[offset + k] = if j == 0 || i == FourierBasis::cos_index(j) {
+                    wa
+                } else {
+                    wb
+                };
+            }
+        }
+    }
+    Ok(x)
+}
+
+/// The slow state's sample as an [`EnvelopeSample`].
+fn sample(t: f64, y: &[f64], frequency_hz: f64, load: &Load, rpm_per_m_s: f64) -> EnvelopeSample {
+    let speed_rpm = match load {
+        Load::Torque(_) => y[ROTOR_SPEED] * rpm_per_m_s,
+        Load::Speed(s) => s.value(t),
+    };
+    EnvelopeSample {
+        t_s: t,
+        frequency_hz,
+        operating_amplitude_m: y[0].hypot(y[1]),
+        operating_phase_rad: y[1].atan2(y[0]),
+        speed_rpm,
+    }
+}
+
+/// Collects the integrator's samples.
+#[derive(Default)]
+pub(crate) struct SampleBuffer {
+    pub(crate) times: Vec<f64>,
+    pub(crate) states: Vec<f64>,
+}
+
+impl Observer for SampleBuffer {
+    fn on_sample(&mut self, t: f64, y: &[f64]) {
+        self.times.push(t);
+        self.states.extend_from_slice(y);
     }
 }
 
 /// Runs the scenario of `model` with the envelope engine, with its schedules
-/// of frequency, voltages, preload and load: from rest (the static state,
-/// the rotor at the scenario's initial speed under a torque load) or from
-/// `options.start_unknowns`.
+/// of frequency, voltages, preload and load: from rest or from
+/// `options.start_unknowns`. Returns the samples of the slow state.
 pub fn run(model: &Model, options: &EnvelopeOptions) -> Result<EnvelopeRun, String> {
-    let mut solver =
-        SteadySolver::new(model, SteadyOptions::default()).map_err(|e| e.to_string())?;
-    let (excitation, load) = drive_from_scenario(&model.scenario);
-    let preload_n = Signal::from_schedule(
-        model.scenario.preload.force_n,
-        Quantity::PreloadN,
-        &model.scenario.schedule,
-    );
-    let nu = solver.unknown_count();
-    let fast: Vec<usize> = (0..nu - 1).filter(|i| !SLOW.contains(i)).collect();
-    let rpm_per_m_s = 1.0 / solver.speed_m_s_from_rpm(1.0);
-    let initial_speed_m_s = solver.speed_m_s_from_rpm(model.scenario.initial.rotor_speed_rpm);
-    let contact_before = solver.contact_evaluations();
-    let x = match &options.start_unknowns {
-        Some(u) if u.len() == nu => u.clone(),
-        Some(u) => {
-            return Err(format!(
-                "envelope start: {} unknowns where the model has {nu}",
-                u.len()
-            ))
+    let mut engine = Engine::new(model, options)?;
+    let rpm_per_m_s = 1.0 / engine.flow.solver.speed_m_s_from_rpm(1.0);
+    let before = engine.flow.solver.contact_evaluations();
+    engine.start()?;
+    let mut buffer = SampleBuffer::default();
+    let mut samples = Vec::new();
+    let mut averaging_error = 0.0_f64;
+    while !engine.finished() {
+        let end = engine.step(&mut buffer)?;
+        averaging_error = averaging_error.max(end.averaging_error);
+        let dim = end.y.len();
+        for (k, &t) in buffer.times.iter().enumerate() {
+            let y = &buffer.states[k * dim..(k + 1) * dim];
+            let f = engine.flow.excitation.frequency_hz.value(t);
+            samples.push(sample(t, y, f, &engine.flow.load, rpm_per_m_s));
         }
-        None => {
-            let mut x = vec![0.0; nu];
-            x[nu - 1] = initial_speed_m_s;
-            x
-        }
-    };
-    let mut y0 = vec![x[SLOW[0]], x[SLOW[1]]];
-    if matches!(load, Load::Torque(_)) {
-        y0.push(x[nu - 1]);
+        buffer.times.clear();
+        buffer.states.clear();
     }
-    let mut flow = SlowFlow {
-        solver: &mut solver,
-        excitation: excitation.clone(),
-        load: load.clone(),
-        preload_n,
-        x,
-        step: DVector::zeros(fast.len()),
-        fast,
-        chord: None,
-        rigid_mass_kg: model.rotor_rigid_mass_kg,
-        jacobians: 0,
-        ev: Eval::default(),
-        error: None,
-    };
-    let dt = options.sample_interval_s;
-    let mut settings = Settings::new(Method::Dopri5).with_sampling_interval(0.0, dt);
-    // Amplitudes to 1e-6 of a micron, the speed to 1e-6 of 1 rpm.
-    let mut atol = vec![1e-12, 1e-12];
-    if flow.speed_state() {
-        atol.push(1e-6 * rpm_per_m_s.recip().abs());
-    }
-    settings.rtol = Tolerance::Scalar(options.relative_tolerance);
-    settings.atol = Tolerance::PerComponent(atol);
-    settings.h_max = dt;
-    let mut integrator = Integrator::new(settings);
-    let mut recorder = Recorder {
-        samples: Vec::new(),
-        excitation: &excitation,
-        load: &load,
-        rpm_per_m_s,
-    };
-    let result = integrator.integrate(&mut flow, 0.0, &y0, options.duration_s, &mut recorder);
-    let jacobians = flow.jacobians;
-    let error = flow.error.take();
-    let stats = result.map_err(|e| match &error {
-        Some(reason) => format!("envelope engine: {reason}"),
-        None => format!("envelope engine: {e}"),
-    })?;
+    let (solves, jacobians, stats) = engine.cost();
     Ok(EnvelopeRun {
-        samples: recorder.samples,
+        samples,
         accepted_steps: stats.accepted_steps,
         rejected_steps: stats.rejected_steps,
         rhs_evaluations: stats.rhs_evaluations,
-        contact_evaluations: solver.contact_evaluations() - contact_before,
+        contact_evaluations: solves - before,
         jacobians,
+        averaging_error,
     })
 }

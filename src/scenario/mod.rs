@@ -273,6 +273,37 @@ pub struct SimulationSection {
     /// torque at 32 points per wavelength, at the cell averages' steps at 64).
     #[serde(default, skip_serializing_if = "LayerPressure::is_cell")]
     pub layer_pressure: LayerPressure,
+    /// The transient engine: `"material_point"` (the default: every carrier
+    /// period and every layer point resolved) or `"envelope"` (the operating
+    /// wave's slow flow in the wave frame, the seed's layer without time
+    /// derivatives: `docs/envelope.md`); `usm run --engine` overrides it.
+    #[serde(default, skip_serializing_if = "SimulationEngine::is_material_point")]
+    pub engine: SimulationEngine,
+}
+
+/// `simulation.engine`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum SimulationEngine {
+    #[default]
+    #[value(name = "material_point")]
+    MaterialPoint,
+    Envelope,
+}
+
+impl SimulationEngine {
+    /// The default, which a written scenario leaves out.
+    pub fn is_material_point(&self) -> bool {
+        *self == SimulationEngine::MaterialPoint
+    }
+
+    /// The name `simulation.engine` gives the choice.
+    pub fn name(&self) -> &'static str {
+        match self {
+            SimulationEngine::MaterialPoint => "material_point",
+            SimulationEngine::Envelope => "envelope",
+        }
+    }
 }
 
 /// `simulation.layer_pressure`.
@@ -325,6 +356,7 @@ impl Default for SimulationSection {
             max_steps: None,
             layer_points_per_wave: None,
             layer_pressure: LayerPressure::Cell,
+            engine: SimulationEngine::MaterialPoint,
         }
     }
 }

@@ -4,11 +4,12 @@
 
 pub mod drive;
 pub mod layer;
-mod output;
+pub(crate) mod output;
 pub mod profile;
 pub mod run;
 pub mod system;
 pub mod topology;
 
+pub use output::topic_fields;
 pub use run::{integrator_settings, run, RunOptions, RunSummary};
 pub use system::{Load, MotorSystem};

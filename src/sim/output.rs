@@ -31,7 +31,7 @@ pub(super) struct SampleTrack {
 /// Creates `output` (and its folder) with every channel, the run's metadata
 /// and the attachments a replay needs: the scenario, the warm start's
 /// checkpoint, the resolved parameters.
-pub(super) fn open_recorder(
+pub(crate) fn open_recorder(
     model: &Model,
     options: &RunOptions,
     output: &Path,
@@ -58,6 +58,7 @@ pub(super) fn open_recorder(
         "scenario".to_string(),
         model.scenario.name.clone().unwrap_or_default(),
     );
+    meta.insert("engine".to_string(), options.engine.name().to_string());
     meta.insert("layer_points".to_string(), options.layer_points.to_string());
     if let Some(c) = &options.warm_start {
         meta.insert("warm_start_s".to_string(), format!("{:e}", c.t_s));
@@ -410,7 +411,7 @@ mod scene {
 }
 
 /// One `foxglove.Log` message (level 2 INFO, 3 WARNING, 4 ERROR).
-pub(super) fn write_log(
+pub(crate) fn write_log(
     rec: &mut Recorder,
     log: ChannelId,
     ns: u64,
@@ -432,20 +433,20 @@ pub(super) fn write_log(
     .map_err(|e| e.to_string())
 }
 
-pub(super) struct Channels {
+pub(crate) struct Channels {
     stator: ChannelId,
     rotor_modes: ChannelId,
     rotor: ChannelId,
     electrical: ChannelId,
     probes: ChannelId,
-    contact: ChannelId,
-    energy: ChannelId,
+    pub(crate) contact: ChannelId,
+    pub(crate) energy: ChannelId,
     pub(super) events: ChannelId,
     pub(super) checkpoint: ChannelId,
     /// `foxglove.Log`: the topology events and the run's end, for Foxglove's Log panel.
-    pub(super) log: ChannelId,
+    pub(crate) log: ChannelId,
     /// `foxglove.SceneUpdate`, when `output.scene_every_samples` is set.
-    scene: Option<ChannelId>,
+    pub(crate) scene: Option<ChannelId>,
     /// `usm.HarmonicPower`, when `output.harmonic_powers` is set.
     harmonic_power: Option<ChannelId>,
 }
@@ -515,6 +516,7 @@ const CONTACT_FIELDS: &[(&str, &str)] = &[
     ("tangential_force_n", NUM),
     ("zone_starts_m", ARR),
     ("zone_ends_m", ARR),
+    ("point_switches", INT),
 ];
 const EVENT_FIELDS: &[(&str, &str)] = &[
     ("kind", "string"),
@@ -533,8 +535,29 @@ const BODY_HARMONIC_POWER_FIELDS: &[(&str, &str)] = &[
     ("energy_j", ARR),
 ];
 
+/// Every `usm` topic of a run and its fields (the reference docs are tested against it).
+pub fn topic_fields() -> Vec<(&'static str, Vec<&'static str>)> {
+    let names = |f: &[(&'static str, &str)]| f.iter().map(|(n, _)| *n).collect::<Vec<_>>();
+    let energy = ENERGY_NAMES
+        .iter()
+        .copied()
+        .chain(["stored_j", "rig_work_j", "supplied_j", "balance_residual_j"])
+        .collect();
+    vec![
+        ("/stator/modes", names(STATOR_MODES_FIELDS)),
+        ("/rotor/modes", names(ROTOR_MODES_FIELDS)),
+        ("/rotor/state", names(ROTOR_FIELDS)),
+        ("/electrical", names(ELECTRICAL_FIELDS)),
+        ("/probes", names(PROBES_FIELDS)),
+        ("/contact", names(CONTACT_FIELDS)),
+        ("/energy", energy),
+        ("/events", names(EVENT_FIELDS)),
+        ("/envelope", names(crate::envelope::record::ENVELOPE_FIELDS)),
+    ]
+}
+
 /// A channel whose schema is `schema_name` with `fields`.
-fn usm_channel(
+pub(crate) fn usm_channel(
     rec: &mut Recorder,
     topic: &str,
     schema_name: &str,
@@ -690,23 +713,16 @@ pub(super) fn write_sample(
         write_harmonic_power(rec, channel, system, t, y, time_ns)?;
     }
     let d = system.evaluate(t, y, &mut track.scratch);
-    if let Some(scene) = ch.scene {
-        let out = &system.model.scenario.output;
-        let every = out.scene_every_samples.unwrap_or(1).max(1) as u64;
-        let grid = system.model.scenario.excitation.frequency_hz * out.samples_per_period as f64;
-        if ((t * grid).round() as u64) % every == 0 {
-            write_scene(rec, scene, system, time_ns, y)?;
-        }
-    }
+    write_scene_if_due(rec, ch, system, t, y)?;
     let frac = system.model.geometry.ring_fraction;
     let speed_rpm = -d.rotor_speed_m_s / system.radius_m * 60.0 / (2.0 * std::f64::consts::PI);
     let torque_nm = -d.rigid_force_n * system.torque_per_model_force_m;
     write_modes(rec, ch, system, y, time_ns)?;
-    write_rotor(rec, ch.rotor, system, t, y, time_ns, (speed_rpm, torque_nm))?;
+    write_rotor(rec, ch, system, t, y, time_ns, (speed_rpm, torque_nm))?;
     let p = d.powers;
     let p_out = p[7] / frac;
-    write_electrical(rec, ch.electrical, &d, frac, time_ns)?;
-    write_probes(rec, ch.probes, system, y, time_ns)?;
+    write_electrical(rec, ch, &d, frac, time_ns)?;
+    write_probes(rec, ch, system, y, time_ns)?;
     write_contact(rec, ch.contact, system, &mut track.prev_states, time_ns)?;
     let (residual, scale) = write_energy(rec, ch.energy, system, t, y, track.stored0_j, time_ns)?;
     if t >= track.tail_from_s {
@@ -719,7 +735,26 @@ pub(super) fn write_sample(
     Ok((rel, speed_rpm))
 }
 
-fn record_error(e: crate::record::RecordError) -> String {
+/// `/scene` at every `output.scene_every_samples`-th sample, when set.
+pub(crate) fn write_scene_if_due(
+    rec: &mut Recorder,
+    ch: &Channels,
+    system: &MotorSystem,
+    t: f64,
+    y: &[f64],
+) -> Result<(), String> {
+    if let Some(scene) = ch.scene {
+        let out = &system.model.scenario.output;
+        let every = out.scene_every_samples.unwrap_or(1).max(1) as u64;
+        let grid = system.model.scenario.excitation.frequency_hz * out.samples_per_period as f64;
+        if ((t * grid).round() as u64) % every == 0 {
+            write_scene(rec, scene, system, (t * 1e9).round() as u64, y)?;
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn record_error(e: crate::record::RecordError) -> String {
     e.to_string()
 }
 
@@ -753,7 +788,7 @@ fn write_harmonic_power(
 }
 
 /// `/stator/modes` and `/rotor/modes`: the modal coordinates and amplitudes.
-fn write_modes(
+pub(crate) fn write_modes(
     rec: &mut Recorder,
     ch: &Channels,
     system: &MotorSystem,
@@ -785,9 +820,9 @@ fn write_modes(
 }
 
 /// `/rotor/state`: angle, speed, torques and the speed bounds.
-fn write_rotor(
+pub(crate) fn write_rotor(
     rec: &mut Recorder,
-    channel: ChannelId,
+    ch: &Channels,
     system: &MotorSystem,
     t: f64,
     y: &[f64],
@@ -800,7 +835,7 @@ fn write_rotor(
         super::system::Load::Speed(_) => torque_nm,
     };
     rec.write_json(
-        channel,
+        ch.rotor,
         time_ns,
         &json!({
             "angle_deg": (-y[system.layout.c()] / system.radius_m).to_degrees(),
@@ -812,16 +847,16 @@ fn write_rotor(
 }
 
 /// `/electrical`: voltages, currents and the powers (full ring).
-fn write_electrical(
+pub(crate) fn write_electrical(
     rec: &mut Recorder,
-    channel: ChannelId,
+    ch: &Channels,
     d: &super::system::Diagnostics,
     frac: f64,
     time_ns: u64,
 ) -> Result<(), String> {
     let p = d.powers;
     rec.write_json(
-        channel,
+        ch.electrical,
         time_ns,
         &json!({
             "voltage_a_v": d.voltages.a_v, "voltage_b_v": d.voltages.b_v,
@@ -837,9 +872,9 @@ fn write_electrical(
 
 /// `/probes`: a virtual vibrometer, two laboratory points a quarter
 /// wavelength apart (seed Fig. 4.2).
-fn write_probes(
+pub(crate) fn write_probes(
     rec: &mut Recorder,
-    channel: ChannelId,
+    ch: &Channels,
     system: &MotorSystem,
     y: &[f64],
     time_ns: u64,
@@ -852,7 +887,7 @@ fn write_probes(
     let rb = &model.rotor_basis;
     let probe = |b: &FourierBasis, q: &[f64]| positions.map(|x| b.value(q, x));
     rec.write_json(
-        channel,
+        ch.probes,
         time_ns,
         &json!({
             "positions_m": positions,

@@ -35,6 +35,8 @@ pub struct RunOptions {
     pub warm_start: Option<Checkpoint>,
     /// Time the rhs stages ([`RhsProfile`]); `usm bench` sets it.
     pub profile_rhs: bool,
+    /// The transient engine (`simulation.engine`, `usm run --engine`).
+    pub engine: crate::scenario::SimulationEngine,
 }
 
 /// The complete state of a run at a segment boundary: what `/checkpoint`
@@ -192,6 +194,7 @@ impl RunOptions {
             strict: false,
             warm_start: None,
             profile_rhs: false,
+            engine: s.simulation.engine,
         }
     }
 }
@@ -199,6 +202,8 @@ impl RunOptions {
 /// End-of-run figures.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RunSummary {
+    /// `simulation.engine` of the run.
+    pub engine: String,
     pub status: String,
     pub reason: Option<String>,
     pub simulated_s: f64,
@@ -229,6 +234,9 @@ pub struct RunSummary {
     pub output: String,
     /// Wall time of the rhs stages, when [`RunOptions::profile_rhs`] is set.
     pub rhs_profile: RhsProfile,
+    /// The envelope engine's largest averaging error estimate (0 for the
+    /// material-point engine).
+    pub averaging_error_worst: f64,
 }
 
 /// Trial steps grouped by the part of the state whose error estimate was
@@ -259,6 +267,25 @@ impl StepLimiters {
     pub fn total(&self) -> u64 {
         self.structure + self.rotor_rigid + self.layer_shear + self.energy
     }
+}
+
+/// The energy balance's entries of the file's `run_status` metadata.
+pub(crate) fn balance_metadata(
+    balance_tolerance: f64,
+    worst: f64,
+    exceeded_at_s: Option<f64>,
+) -> BTreeMap<String, String> {
+    let mut extra = BTreeMap::from([
+        (
+            "balance_tolerance".to_string(),
+            format!("{balance_tolerance:e}"),
+        ),
+        ("balance_worst".to_string(), format!("{worst:e}")),
+    ]);
+    if let Some(at) = exceeded_at_s {
+        extra.insert("balance_exceeded_at_s".to_string(), format!("{at:e}"));
+    }
+    extra
 }
 
 /// Set by the SIGINT handler; checked between segments.
@@ -317,6 +344,9 @@ pub fn integrator_settings(model: &Model, layout: &Layout, options: &RunOptions)
 /// Runs the scenario of `model` and writes `output`. The MCAP file is always
 /// finished (completed, failed with the reason, or interrupted).
 pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSummary, String> {
+    if options.engine == crate::scenario::SimulationEngine::Envelope {
+        return crate::envelope::record::run(model, options, output);
+    }
     let wall = Instant::now();
     let mut run = RunLoop::open(model, options, output)?;
     let progress = progress_bar(options);
@@ -348,7 +378,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
     run.finish(&wall)
 }
 
-fn progress_bar(options: &RunOptions) -> Option<indicatif::ProgressBar> {
+pub(crate) fn progress_bar(options: &RunOptions) -> Option<indicatif::ProgressBar> {
     options.show_progress.then(|| {
         let pb = indicatif::ProgressBar::new((options.duration_s * 1e6).round() as u64);
         pb.set_style(
@@ -706,19 +736,11 @@ impl<'m> RunLoop<'m> {
             );
             write_log(&mut self.rec, self.ch.log, time_ns, 3, &text)?;
         }
-        let mut extra = BTreeMap::from([
-            (
-                "balance_tolerance".to_string(),
-                format!("{balance_tolerance:e}"),
-            ),
-            (
-                "balance_worst".to_string(),
-                format!("{:e}", tally.worst_balance),
-            ),
-        ]);
-        if let Some(at) = tally.balance_exceeded_at {
-            extra.insert("balance_exceeded_at_s".to_string(), format!("{at:e}"));
-        }
+        let extra = balance_metadata(
+            balance_tolerance,
+            tally.worst_balance,
+            tally.balance_exceeded_at,
+        );
         let (reason, status_name) = (
             self.status.reason().map(str::to_string),
             self.status.as_str().to_string(),
@@ -737,6 +759,7 @@ impl<'m> RunLoop<'m> {
         };
         let (p_in, p_out) = (mean(3), mean(4));
         Ok(RunSummary {
+            engine: "material_point".into(),
             status: status_name,
             reason,
             simulated_s: t,
@@ -762,6 +785,7 @@ impl<'m> RunLoop<'m> {
             samples: tally.samples,
             output: finished.path.display().to_string(),
             rhs_profile: self.system.ws.profile,
+            averaging_error_worst: 0.0,
         })
     }
 }

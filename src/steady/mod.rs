@@ -426,7 +426,7 @@ pub struct SteadySolver<'m> {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Frame {
     omega: f64,
-    direction: f64,
+    pub(crate) direction: f64,
     pub(crate) wave_speed: f64,
     /// Modal forcing `f_A V_A(0) + f_B V_B(0)` is `forcing_scale * f0`.
     va0: f64,

@@ -46,6 +46,32 @@ impl SteadySolver<'_> {
         self.evaluate(fr, x, &mut ev, false)?;
         std::mem::swap(&mut self.sol, &mut self.trial);
         let (residual, _) = ev.norm_max();
+        Ok(self.state_from_solution(fr, op, x, iterations, residual))
+    }
+
+    /// The state at `x` from the contact solution of the last residual
+    /// evaluation at `x` (no new contact solve: the envelope engine reports
+    /// each step's quasi-static solution this way).
+    pub(crate) fn state_from_last_solve(
+        &mut self,
+        fr: &Frame,
+        op: &OperatingPoint,
+        x: &[f64],
+        residual: f64,
+    ) -> SteadyState {
+        self.set_fields(x, fr.wave_speed);
+        self.state_from_solution(fr, op, x, 0, residual)
+    }
+
+    /// The report of the fields set from `x` and the contact in `self.sol`.
+    fn state_from_solution(
+        &mut self,
+        fr: &Frame,
+        op: &OperatingPoint,
+        x: &[f64],
+        iterations: usize,
+        residual: f64,
+    ) -> SteadyState {
         let m = self.model;
         let frac = self.ring_fraction;
         let n = m.geometry.n_waves;
@@ -97,7 +123,7 @@ impl SteadySolver<'_> {
             contact_evaluations: self.evaluations,
             residual,
         };
-        Ok(SteadyState {
+        SteadyState {
             point: *op,
             wave_direction: fr.direction,
             wave_speed_m_s: fr.wave_speed,
@@ -108,7 +134,16 @@ impl SteadySolver<'_> {
             rotor_speed_m_s: c_dot,
             unknowns: x.to_vec(),
             report,
-        })
+        }
+    }
+
+    /// The contact summary of the last solve (zero with the rotor lifted).
+    pub(crate) fn last_contact_summary(&self) -> ContactSummary {
+        if self.options.lifted_rotor {
+            ContactSummary::default()
+        } else {
+            *self.sol.summary()
+        }
     }
 
     /// The fundamentals of both electrode currents. Currents: I = C V_dot +

@@ -111,3 +111,46 @@ fn the_recorded_envelope_run_is_the_steady_motion_in_the_lab_frame() {
         summary.energy_balance_worst
     );
 }
+
+/// Driven well below its resonance (36 kHz), the stator's free response in
+/// contact rotates in the wave frame at `lambda = (omega_m^2 - Omega^2) / (2
+/// Omega)` in the first-order flow, so the engine's averaging error
+/// estimate reaches `|lambda| / (2 Omega) = (f_m^2 - f^2) / (4 f^2)`, with
+/// `f_m` the operating mode in stuck full contact (`usm modes` block (d):
+/// the start from rest sticks). Measured 0.114 against 0.109: within 10 %
+/// (the layer's viscous damping adds to the rotation). It is past the
+/// warning's 0.05, so the run warns once, in `/log`, naming the
+/// material-point engine; the default start-up stays below it (long test).
+#[test]
+fn the_averaging_error_warns_far_below_resonance() {
+    let mut sc = rig_under_load();
+    sc.excitation.frequency_hz = 36_000.0;
+    sc.load.torque_nm = 0.0;
+    sc.simulation.engine = usm::scenario::SimulationEngine::Envelope;
+    let model = Model::build(&sc).unwrap();
+    let tables = usm::model::modes::mode_tables(&model).unwrap();
+    let f_m = tables.stuck_lower[model.geometry.n_waves].frequency_hz;
+    let f = sc.excitation.frequency_hz;
+    let expected = (f_m * f_m - f * f) / (4.0 * f * f);
+    let mut options = usm::sim::RunOptions::from_model(&model);
+    options.duration_s = 1e-4;
+    options.show_progress = false;
+    let path = std::env::temp_dir().join(format!("usm-envelope-warn-{}.mcap", std::process::id()));
+    let summary = usm::sim::run(&model, &options, &path).unwrap();
+    let log = usm::record::read_messages(&path, "/log").unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(summary.status, "completed");
+    let worst = summary.averaging_error_worst;
+    eprintln!("averaging error {worst:.4} against {expected:.4} (f_m {f_m:.1} Hz)");
+    assert!(
+        (worst / expected - 1.0).abs() <= 0.1,
+        "{worst} against {expected}"
+    );
+    assert!(worst > usm::envelope::AVERAGING_WARNING);
+    let warnings: Vec<_> = log
+        .iter()
+        .filter_map(|(_, m)| m["message"].as_str())
+        .filter(|m| m.contains("averaging error") && m.contains("material_point"))
+        .collect();
+    assert_eq!(warnings.len(), 1, "{log:?}");
+}

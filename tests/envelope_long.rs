@@ -38,7 +38,8 @@ fn mean_from(trace: &[(f64, f64)], t0: f64) -> f64 {
 /// the last 20 % is within 1 % of the material-point engine's, and from
 /// 0.5 ms on every envelope sample differs from the material-point
 /// engine's sample at the same time by at most 5 % of its final speed (the
-/// overshoot and the ringing included).
+/// overshoot and the ringing included); its averaging error estimate stays
+/// below the warning (measured 0.023).
 #[test]
 #[ignore]
 fn the_start_up_follows_the_material_point_engine() {
@@ -58,6 +59,12 @@ fn the_start_up_follows_the_material_point_engine() {
     assert!(
         (env_final - mp_final).abs() <= 0.01 * mp_final,
         "settled {env_final} rpm against {mp_final}"
+    );
+    // The start-up is the envelope's own regime: no averaging warning.
+    assert!(
+        envelope.averaging_error_worst < usm::envelope::AVERAGING_WARNING,
+        "{}",
+        envelope.averaging_error_worst
     );
     // Both engines write the same sample grid.
     assert_eq!(env_trace.len(), material.len());

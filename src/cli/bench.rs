@@ -367,6 +367,66 @@ pub fn law_lines(
     ]
 }
 
+/// The envelope engine's speed target (motor ms per wall second on the
+/// default start-up).
+pub const TARGET_ENVELOPE_MS_PER_S: f64 = 100.0;
+
+/// `usm bench --engine envelope`: the default start-up (10 ms, or
+/// `duration_s`) with the envelope engine, as the library runs it (no file)
+/// and as `usm run --engine envelope` records it; the throughput against
+/// its target and where the cost goes.
+pub fn envelope_bench(duration_s: Option<f64>) -> Result<String, String> {
+    let sc = Scenario::default_run();
+    let model = Model::build(&sc).map_err(|e| e.to_string())?;
+    let mut options = crate::envelope::EnvelopeOptions::from_model(&model);
+    options.relative_tolerance = sc.simulation.relative_tolerance;
+    if let Some(d) = duration_s {
+        options.duration_s = d;
+    }
+    let wall = std::time::Instant::now();
+    let run = crate::envelope::run(&model, &options)?;
+    let slow_s = wall.elapsed().as_secs_f64();
+    let mut run_options = crate::sim::RunOptions::from_model(&model);
+    run_options.show_progress = false;
+    run_options.duration_s = options.duration_s;
+    run_options.engine = crate::scenario::SimulationEngine::Envelope;
+    let path = std::env::temp_dir().join(format!("usm-bench-envelope-{}.mcap", std::process::id()));
+    let recorded = crate::sim::run(&model, &run_options, &path);
+    let _ = std::fs::remove_file(&path);
+    let recorded = recorded?;
+    let ms = options.duration_s * 1e3;
+    let throughput = ms / slow_s;
+    let last = run.samples.last().map_or(f64::NAN, |s| s.speed_rpm);
+    let mut out = format!(
+        "usm bench --engine envelope: {} (the README's start-up), {ms:.1} ms, rtol {:e}\n",
+        sc.name.clone().unwrap_or_default(),
+        options.relative_tolerance
+    );
+    out += &format!(
+        "  slow flow     {:8.3} s wall, {throughput:8.2} motor ms / wall s; {} accepted + {} rejected steps, {} rhs, {} contact solves ({:.1} per rhs, {:.3} ms each at most), {} Jacobians; {last:.2} rpm at the end\n",
+        slow_s,
+        run.accepted_steps,
+        run.rejected_steps,
+        run.rhs_evaluations,
+        run.contact_evaluations,
+        run.contact_evaluations as f64 / run.rhs_evaluations.max(1) as f64,
+        slow_s * 1e3 / run.contact_evaluations.max(1) as f64,
+        run.jacobians
+    );
+    out += &format!(
+        "  usm run       {:8.3} s wall, {:8.2} motor ms / wall s; {} samples written\n",
+        recorded.wall_s,
+        ms / recorded.wall_s,
+        recorded.samples
+    );
+    let met = throughput >= TARGET_ENVELOPE_MS_PER_S;
+    out += &format!(
+        "  target        >= {TARGET_ENVELOPE_MS_PER_S} motor ms / wall s on the start-up: {} ({throughput:.2})\n",
+        if met { "met" } else { "missed" }
+    );
+    Ok(out)
+}
+
 /// Runs the README's first command (`usm run`: the built-in default, 10 ms)
 /// without progress output and returns its wall time.
 pub fn default_run_wall_s() -> Result<f64, String> {

@@ -125,9 +125,9 @@ struct RunArgs {
 
 #[derive(Args, Debug)]
 struct BenchArgs {
-    /// Simulated time in seconds.
-    #[arg(long, default_value_t = 5e-3)]
-    duration_s: f64,
+    /// Simulated time in seconds (default 5 ms; 10 ms with `--engine envelope`).
+    #[arg(long)]
+    duration_s: Option<f64>,
     /// Friction law (smoothed, coulomb or slip).
     #[arg(long, default_value = "smoothed")]
     law: String,
@@ -167,6 +167,11 @@ struct BenchArgs {
     /// with `--convergence`, which sets its own, or `--targets`).
     #[arg(long)]
     layer_points_per_wave: Option<u32>,
+    /// `envelope`: benchmark the envelope engine on the README's start-up
+    /// instead (10 ms, or `--duration-s`): its throughput against the
+    /// 100 motor ms per wall second target, its steps and contact solves.
+    #[arg(long, value_enum)]
+    engine: Option<crate::scenario::SimulationEngine>,
 }
 
 #[derive(Args, Debug)]
@@ -670,7 +675,21 @@ fn bench_command(args: BenchArgs) -> Result<(), CliError> {
     if args.targets {
         return bench_targets(scheme_or_default, args.relative_tolerance);
     }
-    let (law, duration_s) = (&args.law, args.duration_s);
+    if let Some(d) = args.duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(CliError::Input(format!(
+                "--duration-s = {d}: must be a finite number > 0"
+            )));
+        }
+    }
+    if args.engine == Some(crate::scenario::SimulationEngine::Envelope) {
+        print!(
+            "{}",
+            bench::envelope_bench(args.duration_s).map_err(CliError::Runtime)?
+        );
+        return Ok(());
+    }
+    let (law, duration_s) = (&args.law, args.duration_s.unwrap_or(5e-3));
     let law_name = bench::parse_law(law).map_err(CliError::Input)?;
     let pressure = bench::parse_layer_pressure(&args.layer_pressure).map_err(CliError::Input)?;
     if args.convergence {

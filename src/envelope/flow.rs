@@ -42,6 +42,8 @@ pub(crate) struct SlowFlow<'m> {
     pub(crate) ev: Eval,
     /// The quasi-static rows' residual, then the chord step (reused).
     step: DVector<f64>,
+    /// The quasi-static coordinates before the current solve.
+    last_good: Vec<f64>,
     /// Time, state and derivative of the last evaluation.
     pub(crate) last_t: f64,
     pub(crate) last_y: Vec<f64>,
@@ -74,6 +76,7 @@ impl<'m> SlowFlow<'m> {
             preload_n,
             x,
             step: DVector::zeros(fast.len()),
+            last_good: vec![0.0; fast.len()],
             fast,
             chord: None,
             rigid_mass_kg: model.rotor_rigid_mass_kg,
@@ -122,6 +125,22 @@ impl<'m> SlowFlow<'m> {
     /// held: chord Newton from the last solution, the Jacobian recomputed
     /// when the iteration stalls.
     fn solve_quasi_static(&mut self, fr: &Frame) -> Result<(), String> {
+        for (a, &i) in self.fast.iter().enumerate() {
+            self.last_good[a] = self.x[i];
+        }
+        let result = self.iterate_quasi_static(fr);
+        if result.is_err() {
+            // A failed trial (the integrator retries a shorter step) must not
+            // leave the next solve its divergent iterate or its Jacobian.
+            for (a, &i) in self.fast.iter().enumerate() {
+                self.x[i] = self.last_good[a];
+            }
+            self.chord = None;
+        }
+        result
+    }
+
+    fn iterate_quasi_static(&mut self, fr: &Frame) -> Result<(), String> {
         let nf = self.fast.len();
         for refresh in 0..=JACOBIAN_REFRESHES {
             if self.chord.is_none() || refresh > 0 {
@@ -171,6 +190,13 @@ impl<'m> SlowFlow<'m> {
             .iter()
             .map(|&i| (ev.r[i] / ev.scale[i]).abs())
             .fold(0.0, f64::max)
+    }
+
+    /// `D / M` of the operating pair (1/s).
+    pub(crate) fn operating_damping_rate(&self) -> f64 {
+        let m = &self.solver.model.stator_matrices;
+        let c = self.solver.stator_coordinates()[SLOW[0]];
+        m.damping[(c, c)] / m.mass[(c, c)]
     }
 
     /// `(2 M Omega + D)` on the operating pair, with `Omega (a, b) = (-w b, w a)`.
@@ -256,9 +282,9 @@ impl OdeSystem for SlowFlow<'_> {
                 self.last_dydt.copy_from_slice(dydt);
             }
             Err(e) => {
-                // The integrator stops on the non-finite derivative; the
-                // reason is reported with it.
-                self.error.get_or_insert(format!("{e} at t = {t:.6e} s"));
+                // The integrator retries a shorter step on the non-finite
+                // derivative, or stops and reports this, the latest reason.
+                self.error = Some(format!("{e} at t = {t:.6e} s"));
                 dydt.iter_mut().for_each(|v| *v = f64::NAN);
                 self.last_t = f64::NAN;
             }

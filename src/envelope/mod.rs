@@ -108,8 +108,10 @@ pub struct StepEnd {
     pub dydt: Vec<f64>,
     pub state: SteadyState,
     pub contact: ContactSummary,
-    /// `|Q''| / (2 Omega |Q'|)` over the step: the neglected inertia of the
-    /// operating pair against the retained one (0 at the first record).
+    /// `|M Q''| / (|2 M Omega Q'| + |D Omega Q|)` of the operating pair over
+    /// the step: the inertia the averaging neglects against the retained
+    /// forces that set the envelope, the gyroscopic and the damping one (0 at
+    /// the first record).
     pub averaging_error: f64,
     /// Contact solves since the previous step end.
     pub contact_solves: usize,
@@ -175,6 +177,10 @@ impl<'m> Engine<'m> {
         settings.rtol = Tolerance::Scalar(options.relative_tolerance);
         settings.atol = Tolerance::PerComponent(atol);
         settings.h_max = options.max_step_s;
+        // A quarter carrier period: below every envelope time scale (the
+        // starting-step estimate meets a state at rest with a derivative of
+        // a few components only).
+        settings.h_init = Some(0.25 / model.scenario.excitation.frequency_hz);
         // One accepted step per call: each step end's quasi-static solution
         // is then the flow's last (DOPRI5's last stage is at the step end).
         settings.pause_after_accepted = 1;
@@ -263,12 +269,15 @@ impl<'m> Engine<'m> {
                 let rate = dydt[0].hypot(dydt[1]);
                 let second =
                     (dydt[0] - prev.dydt[0]).hypot(dydt[1] - prev.dydt[1]) / (t - prev.t_s);
-                // A pair at rest to the integration's noise has no averaging error.
                 let amplitude = self.flow.last_y[0].hypot(self.flow.last_y[1]);
-                if rate <= 1e-9 * omega * amplitude {
-                    0.0
+                // The retained forces that set the envelope: the gyroscopic
+                // `2 M Omega Q'` and the damping `D Omega Q` (per unit mass).
+                let retained =
+                    2.0 * omega * rate + self.flow.operating_damping_rate() * omega * amplitude;
+                if retained > 0.0 {
+                    second / retained
                 } else {
-                    second / (2.0 * omega * rate)
+                    0.0
                 }
             }
             _ => 0.0,

@@ -154,3 +154,85 @@ fn the_averaging_error_warns_far_below_resonance() {
         .collect();
     assert_eq!(warnings.len(), 1, "{log:?}");
 }
+
+/// The free stator (`model.free_stator`: no rotor, a linear system) driven
+/// from rest by the travelling wave at 39 kHz, near its 38.7 kHz operating
+/// mode. Its operating pair `z = q_cos + i q_sin` obeys
+/// `m z'' + d z' + k z = F0 e^(i s Omega t)`; the wave-frame envelope `Z = z
+/// e^(-i s Omega t)` of the first-order flow is `A (1 - e^(mu t))`, with the
+/// forced response `A = F0 / (k - m Omega^2 + i s Omega d)` and `mu = -(k - m
+/// Omega^2 + i s Omega d) / (2 i s m Omega + d)`. The engine follows it to
+/// 1e-6 of `|A|` (its step tolerance) over 5 ms. Against the exact forced
+/// response (the free vibration at the damped natural frequencies) it
+/// deviates only by the averaging's own error, computed here in closed form:
+/// within 1e-6 of `|A|` of it at every sample.
+#[test]
+fn the_free_stator_follows_its_forced_response() {
+    use nalgebra::Complex;
+    let mut sc = rig_under_load();
+    sc.model.free_stator = true;
+    sc.excitation.frequency_hz = 39_000.0;
+    let model = Model::build(&sc).unwrap();
+    let mut options = EnvelopeOptions::from_model(&model);
+    options.duration_s = 5e-3;
+    options.sample_interval_s = 5e-5;
+    let mut engine = usm::envelope::Engine::new(&model, &options).unwrap();
+    let s = engine.start().unwrap().state.wave_direction;
+    let envelope = run(&model, &options).unwrap();
+    let n = model.geometry.n_waves;
+    let (c, si) = (
+        usm::model::FourierBasis::cos_index(n),
+        usm::model::FourierBasis::sin_index(n),
+    );
+    let mats = &model.stator_matrices;
+    let (m, d, k) = (
+        mats.mass[(c, c)],
+        mats.damping[(c, c)],
+        mats.stiffness[(c, c)],
+    );
+    let vb = sc.excitation.voltage_b_v;
+    // Drive phase 0: V_A = 0, V_B = V_b.
+    let f0 = Complex::new(
+        model.piezo.forcing_b[c] * vb,
+        model.piezo.forcing_b[si] * vb,
+    );
+    let omega = 2.0 * std::f64::consts::PI * sc.excitation.frequency_hz;
+    let i = Complex::new(0.0, 1.0);
+    let dynamic = Complex::new(k - m * omega * omega, s * omega * d);
+    let a = f0 / dynamic;
+    let mu = -dynamic / (2.0 * i * s * m * omega + d);
+    // Exact: z = A e^(i s Omega t) + B1 e^(r1 t) + B2 e^(r2 t), z(0) = z'(0) = 0.
+    let sigma = d / (2.0 * m);
+    let wd = (k / m - sigma * sigma).sqrt();
+    let (r1, r2) = (Complex::new(-sigma, wd), Complex::new(-sigma, -wd));
+    let b1 = (-i * s * omega * a + r2 * a) / (r1 - r2);
+    let b2 = -a - b1;
+    let mut worst = (0.0_f64, 0.0_f64);
+    for sample in &envelope.samples {
+        let t = sample.t_s;
+        let z_env = Complex::from_polar(sample.operating_amplitude_m, sample.operating_phase_rad);
+        let z_flow = a * (1.0 - (mu * t).exp());
+        let rot = (-i * s * omega * t).exp();
+        let z_exact =
+            (a * (i * s * omega * t).exp() + b1 * (r1 * t).exp() + b2 * (r2 * t).exp()) * rot;
+        let flow_error = (z_env - z_flow).norm() / a.norm();
+        let averaging = (z_flow - z_exact).norm() / a.norm();
+        let exact_error = (z_env - z_exact).norm() / a.norm();
+        worst.0 = worst.0.max(flow_error);
+        worst.1 = worst.1.max(averaging);
+        assert!(
+            flow_error <= 1e-6,
+            "t {t} s: {flow_error:e} from the first-order flow"
+        );
+        assert!(
+            exact_error <= averaging + 1e-6,
+            "t {t} s: {exact_error:e} from the exact response, the averaging's own {averaging:e}"
+        );
+    }
+    eprintln!(
+        "|A| {:.4e} m; the flow's error {:.2e}, the averaging's {:.2e} of |A|",
+        a.norm(),
+        worst.0,
+        worst.1
+    );
+}

@@ -56,7 +56,11 @@ impl<'m> SlowFlow<'m> {
     /// coordinates, then `c_dot`).
     pub(crate) fn new(solver: SteadySolver<'m>, x: Vec<f64>) -> Self {
         let model = solver.model;
-        let (excitation, load) = drive_from_scenario(&model.scenario);
+        let (excitation, mut load) = drive_from_scenario(&model.scenario);
+        if solver.options.lifted_rotor {
+            // Without contact the rotor carries no torque: it keeps its speed.
+            load = Load::Speed(Signal::constant(model.scenario.initial.rotor_speed_rpm));
+        }
         let preload_n = Signal::from_schedule(
             model.scenario.preload.force_n,
             Quantity::PreloadN,
@@ -284,6 +288,9 @@ impl OdeSystem for SlowFlow<'_> {
             Err(e) => {
                 // The integrator retries a shorter step on the non-finite
                 // derivative, or stops and reports this, the latest reason.
+                if std::env::var_os("USM_ENVELOPE_DEBUG").is_some() {
+                    eprintln!("rhs failed: {e} at t = {t:.9e} s, y {y:?}");
+                }
                 self.error = Some(format!("{e} at t = {t:.6e} s"));
                 dydt.iter_mut().for_each(|v| *v = f64::NAN);
                 self.last_t = f64::NAN;
@@ -292,7 +299,12 @@ impl OdeSystem for SlowFlow<'_> {
     }
 }
 
-/// A new solver for `model` with its default options.
+/// A new solver for `model` with its default options; the free stator
+/// (`model.free_stator`) lifts the rotor off.
 pub(crate) fn solver(model: &crate::model::Model) -> Result<SteadySolver<'_>, String> {
-    SteadySolver::new(model, SteadyOptions::default()).map_err(|e| e.to_string())
+    let options = SteadyOptions {
+        lifted_rotor: model.scenario.model.free_stator,
+        ..SteadyOptions::default()
+    };
+    SteadySolver::new(model, options).map_err(|e| e.to_string())
 }

@@ -526,7 +526,7 @@ impl<'m> SteadySolver<'m> {
                 allowed: ">= model.n_waves (the basis must carry the operating harmonic)",
             });
         }
-        if model.scenario.model.free_stator {
+        if model.scenario.model.free_stator && !options.lifted_rotor {
             return Err(SteadyError::NotStationary(
                 "model.free_stator = true: without the rotor the stator is linear, its steady response is `usm modes` block (e), the admittance; the transient engine runs the free stator".into(),
             ));

@@ -82,3 +82,71 @@ fn the_start_up_follows_the_material_point_engine() {
     }
     eprintln!("largest difference from 0.5 ms on: {worst:.3} rpm");
 }
+
+/// The rig (40.8 kHz, 170 V, 150 N) at five loads along its speed-torque
+/// curve: started on the steady state 0.005 N m lighter and run for 15 ms,
+/// the envelope settles on `usm steady`'s state at the load, speed, torque,
+/// operating amplitude and current amplitude within 1e-6. Under load the
+/// slowest slow mode decays at about 900 1/s (measured from a start 0.02 N m
+/// lighter: 2.8e-6 of the speed left after 10 ms), which takes the start's
+/// offset below 1e-7 in 15 ms.
+#[test]
+#[ignore]
+fn the_envelope_settles_on_five_points_of_the_speed_torque_curve() {
+    use usm::envelope::{Engine, EnvelopeOptions};
+    use usm::steady::{OperatingPoint, SteadyLoad, SteadyOptions, SteadySolver};
+    let mut sc =
+        Scenario::from_file(std::path::Path::new("scenarios/usr60-rig-startup.toml")).unwrap();
+    sc.schedule.clear();
+    sc.excitation.frequency_hz = 40_800.0;
+    sc.load.mode = usm::scenario::LoadMode::Torque;
+    let steady_at = |torque_nm: f64| {
+        let mut s = sc.clone();
+        s.load.torque_nm = torque_nm;
+        let model = Model::build(&s).unwrap();
+        let op = OperatingPoint::from_scenario(&s);
+        assert!(matches!(op.load, SteadyLoad::Torque { .. }));
+        let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+        solver.solve_swept_down(&op, 3000.0).unwrap()
+    };
+    for torque_nm in [0.02, 0.05, 0.08, 0.11, 0.14] {
+        let target = steady_at(torque_nm);
+        let start = steady_at(torque_nm - 0.005);
+        let mut s = sc.clone();
+        s.load.torque_nm = torque_nm;
+        let model = Model::build(&s).unwrap();
+        let mut options = EnvelopeOptions::from_model(&model);
+        options.duration_s = 1.5e-2;
+        options.start_unknowns = Some(start.unknowns.clone());
+        let mut engine = Engine::new(&model, &options).unwrap();
+        let mut last = engine.start().unwrap();
+        while !engine.finished() {
+            last = engine.step(&mut ()).unwrap();
+        }
+        let (a, b) = (&last.state.report, &target.report);
+        let pairs = [
+            ("speed", a.speed_rpm, b.speed_rpm),
+            ("torque", a.torque_nm, b.torque_nm),
+            (
+                "amplitude",
+                a.operating_amplitude_m,
+                b.operating_amplitude_m,
+            ),
+            ("current", a.current_a.amplitude_a, b.current_a.amplitude_a),
+        ];
+        eprintln!(
+            "{torque_nm} N m: {}",
+            pairs
+                .iter()
+                .map(|(n, x, y)| format!("{n} {x:.6} / {y:.6} ({:.1e})", (x / y - 1.0).abs()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        for (name, x, y) in pairs {
+            assert!(
+                (x / y - 1.0).abs() <= 1e-6,
+                "{torque_nm} N m: {name} {x} against {y}"
+            );
+        }
+    }
+}

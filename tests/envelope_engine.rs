@@ -17,17 +17,24 @@ fn rig_under_load() -> Scenario {
     sc
 }
 
+/// The rig under 0.1 N m and its steady state (the branch a downward sweep reaches).
+fn rig_steady_state() -> (Scenario, usm::steady::SteadyState) {
+    let sc = rig_under_load();
+    let model = Model::build(&sc).unwrap();
+    let op = OperatingPoint::from_scenario(&sc);
+    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
+    let steady = solver.solve_swept_down(&op, 3000.0).unwrap();
+    (sc, steady)
+}
+
 /// Started on the steady state, the slow flow stays on it: speed and
 /// operating amplitude within 1e-6 of the steady engine's at every sample
 /// over 2 ms (the contact's noise floor is 1e-9 of the residual, the step's
 /// tolerance 1e-6 of the state).
 #[test]
 fn the_steady_state_is_a_fixed_point_of_the_slow_flow() {
-    let sc = rig_under_load();
+    let (sc, steady) = rig_steady_state();
     let model = Model::build(&sc).unwrap();
-    let op = OperatingPoint::from_scenario(&sc);
-    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
-    let steady = solver.solve_swept_down(&op, 3000.0).unwrap();
     let mut options = EnvelopeOptions::from_model(&model);
     options.duration_s = 2e-3;
     options.start_unknowns = Some(steady.unknowns.clone());
@@ -61,11 +68,7 @@ fn the_steady_state_is_a_fixed_point_of_the_slow_flow() {
 /// the energy balance closes to the scenario's bound.
 #[test]
 fn the_recorded_envelope_run_is_the_steady_motion_in_the_lab_frame() {
-    let base = rig_under_load();
-    let model = Model::build(&base).unwrap();
-    let op = OperatingPoint::from_scenario(&base);
-    let mut solver = SteadySolver::new(&model, SteadyOptions::default()).unwrap();
-    let steady = solver.solve_swept_down(&op, 3000.0).unwrap();
+    let (base, steady) = rig_steady_state();
     let mut sc = steady.scenario(&base);
     sc.simulation.engine = usm::scenario::SimulationEngine::Envelope;
     let model = Model::build(&sc).unwrap();
@@ -235,4 +238,119 @@ fn the_free_stator_follows_its_forced_response() {
         worst.0,
         worst.1
     );
+}
+
+/// Warm starts across engines, both ways, from the rig's steady state under
+/// 0.1 N m: an envelope run's `/checkpoint` continues as a material-point
+/// run, whose checkpoint continues as an envelope run. The next run's first
+/// sample is the checkpoint's state: the same time, drive voltage (the
+/// phase goes on), speed and operating amplitude (the operating pair turned
+/// into the wave frame and back) to 1e-9. The material-point layer's shear is built from the wave-frame layer
+/// field: its tangential force at the hand-over is within 1 % of `mu N` of
+/// the envelope's (a point-wise discretization of the same field; a wrong
+/// sign or position of the shear misses by the order of `mu N` itself).
+#[test]
+fn warm_starts_cross_between_the_engines() {
+    use usm::scenario::SimulationEngine;
+    let (base, steady) = rig_steady_state();
+    let sc = steady.scenario(&base);
+    let model = Model::build(&sc).unwrap();
+    let dir = std::env::temp_dir();
+    let file = |name: &str| dir.join(format!("usm-cross-{name}-{}.mcap", std::process::id()));
+    let run = |engine: SimulationEngine,
+               duration_s: f64,
+               from: Option<&std::path::Path>,
+               out: &std::path::Path| {
+        let mut o = usm::sim::RunOptions::from_model(&model);
+        o.duration_s = duration_s;
+        o.show_progress = false;
+        o.engine = engine;
+        if let Some(f) = from {
+            let c = usm::sim::run::read_checkpoint(f, None).unwrap();
+            c.compatible(&model, o.layer_points).unwrap();
+            o.warm_start = Some(c);
+        }
+        let s = usm::sim::run(&model, &o, out).unwrap();
+        assert_eq!(s.status, "completed", "{:?}", s.reason);
+    };
+    let (envelope, material, envelope2) = (file("envelope"), file("material"), file("envelope2"));
+    run(SimulationEngine::Envelope, 2e-4, None, &envelope);
+    run(
+        SimulationEngine::MaterialPoint,
+        5e-5,
+        Some(&envelope),
+        &material,
+    );
+    run(
+        SimulationEngine::Envelope,
+        5e-5,
+        Some(&material),
+        &envelope2,
+    );
+    let read = |f: &std::path::Path, topic: &str| usm::record::read_messages(f, topic).unwrap();
+    let mu_n = sc.friction.mu0 * sc.preload.force_n;
+    let first_of = |f: &std::path::Path| {
+        let at = |topic: &str, field: &str| {
+            let m = read(f, topic);
+            (m[0].0, m[0].1[field].as_f64().unwrap())
+        };
+        [
+            at("/electrical", "voltage_a_v"),
+            at("/rotor/state", "speed_rpm"),
+            at("/stator/modes", "operating_amplitude_m"),
+        ]
+    };
+    let close = |what: &str, x: (u64, f64), y: (u64, f64)| {
+        assert_eq!(x.0, y.0, "{what}: the hand-over time");
+        assert!(
+            (x.1 - y.1).abs() <= 1e-9 * x.1.abs().max(1e-9),
+            "{what}: {} then {}",
+            x.1,
+            y.1
+        );
+    };
+    // The envelope ends with a sample at its end; the material-point run starts there.
+    let last_of = |f: &std::path::Path, topic: &str, field: &str| {
+        let m = read(f, topic);
+        let l = m.last().unwrap();
+        (l.0, l.1[field].as_f64().unwrap())
+    };
+    let ends = [
+        last_of(&envelope, "/electrical", "voltage_a_v"),
+        last_of(&envelope, "/rotor/state", "speed_rpm"),
+        last_of(&envelope, "/stator/modes", "operating_amplitude_m"),
+    ];
+    for (k, (x, y)) in ends.iter().zip(first_of(&material)).enumerate() {
+        close(&format!("envelope to material points, quantity {k}"), *x, y);
+    }
+    // The material-point checkpoint's state against the envelope's first sample.
+    let c = usm::sim::run::read_checkpoint(&material, None).unwrap();
+    let (excitation, load) = usm::sim::system::drive_from_scenario(&sc);
+    let points = usm::sim::RunOptions::from_model(&model).layer_points;
+    let system = usm::sim::MotorSystem::new(&model, excitation, load, points).unwrap();
+    let l = system.layout;
+    let y = &c.integrator.y;
+    let t_ns = (c.t_s * 1e9).round() as u64;
+    let state = [
+        (t_ns, sc.excitation.voltage_a_v * c.drive_phase_rad.sin()),
+        (
+            t_ns,
+            -y[l.cd()] / system.radius_m * 60.0 / (2.0 * std::f64::consts::PI),
+        ),
+        (t_ns, system.operating_amplitude(y)),
+    ];
+    for (k, (x, y)) in state.iter().zip(first_of(&envelope2)).enumerate() {
+        close(&format!("material points to envelope, quantity {k}"), *x, y);
+    }
+    let tangential = |f: &std::path::Path, last: bool| {
+        let m = read(f, "/contact");
+        let msg = if last { m.last().unwrap() } else { &m[0] };
+        msg.1["tangential_force_n"].as_f64().unwrap()
+    };
+    let (t_env, t_mp) = (tangential(&envelope, true), tangential(&material, false));
+    eprintln!("tangential force {t_env:.4} N (envelope) then {t_mp:.4} N (material points), mu N = {mu_n} N");
+    for f in [&envelope, &material, &envelope2] {
+        let _ = std::fs::remove_file(f);
+    }
+    assert!((t_env - t_mp).abs() <= 0.01 * mu_n, "{t_env} then {t_mp}");
 }

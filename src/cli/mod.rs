@@ -110,7 +110,8 @@ struct RunArgs {
     strict: bool,
     /// Warm start: begin from the complete state stored in this earlier
     /// run's /checkpoint (its end, or --at); the run then covers another
-    /// duration_s of motor time. The model must be the same.
+    /// duration_s of motor time. The model must be the same; either engine
+    /// continues either engine's checkpoint.
     #[arg(long)]
     from: Option<PathBuf>,
     /// Motor time of the checkpoint to start from (the last at or before it).

@@ -53,9 +53,24 @@ pub struct EnvelopeOptions {
     pub max_step_s: f64,
     /// Relative tolerance of the slow flow's steps.
     pub relative_tolerance: f64,
-    /// A steady engine's unknowns to start from ([`crate::steady::SteadyState::unknowns`]),
-    /// else the static state at rest.
+    /// A steady engine's unknowns to start from ([`crate::steady::SteadyState::unknowns`]).
     pub start_unknowns: Option<Vec<f64>>,
+    /// Else a lab-frame state to start from (a material-point checkpoint),
+    /// else the scenario's `[initial]` modes at time 0.
+    pub start: Option<LabStart>,
+}
+
+/// A lab-frame state to start the envelope from: both bodies' full-basis
+/// coordinates (deviations from the static state) and the rotor at time
+/// `t_s`, where the drive's phase is `phase_rad`.
+#[derive(Debug, Clone, Default)]
+pub struct LabStart {
+    pub t_s: f64,
+    pub phase_rad: f64,
+    pub stator_q_m: Vec<f64>,
+    pub rotor_q_m: Vec<f64>,
+    pub rotor_position_m: f64,
+    pub rotor_speed_m_s: f64,
 }
 
 impl EnvelopeOptions {
@@ -67,6 +82,7 @@ impl EnvelopeOptions {
             max_step_s: 1e-4,
             relative_tolerance: 1e-6,
             start_unknowns: None,
+            start: None,
         }
     }
 }
@@ -139,6 +155,7 @@ pub fn averaging_warning(error: f64, t_s: f64) -> String {
 pub struct Engine<'m> {
     flow: SlowFlow<'m>,
     integrator: Integrator,
+    start_s: f64,
     end_s: f64,
     y0: Vec<f64>,
     started: bool,
@@ -153,6 +170,10 @@ impl<'m> Engine<'m> {
     pub fn new(model: &'m Model, options: &EnvelopeOptions) -> Result<Self, String> {
         let solver = flow::solver(model)?;
         let nu = solver.unknown_count();
+        let start = match &options.start {
+            Some(s) => s.clone(),
+            None => initial_start(model, &solver)?,
+        };
         let x = match &options.start_unknowns {
             Some(u) if u.len() == nu => u.clone(),
             Some(u) => {
@@ -161,11 +182,12 @@ impl<'m> Engine<'m> {
                     u.len()
                 ))
             }
-            None => initial_unknowns(model, &solver)?,
+            None => lab_unknowns(model, &solver, &start)?,
         };
         let rpm_per_m_s = 1.0 / solver.speed_m_s_from_rpm(1.0);
         let flow = SlowFlow::new(solver, x);
-        let y0 = flow.initial_state();
+        let mut y0 = flow.initial_state();
+        y0[flow::ROTOR_POSITION] = start.rotor_position_m;
         let mut settings =
             Settings::new(Method::Dopri5).with_sampling_interval(0.0, options.sample_interval_s);
         // Amplitudes to 1e-6 of a micron, the position to a nanometre, the
@@ -187,7 +209,8 @@ impl<'m> Engine<'m> {
         Ok(Engine {
             flow,
             integrator: Integrator::new(settings),
-            end_s: options.duration_s,
+            start_s: start.t_s,
+            end_s: start.t_s + options.duration_s,
             y0,
             started: false,
             last: None,
@@ -209,12 +232,18 @@ impl<'m> Engine<'m> {
         )
     }
 
+    /// The layer's shear displacement `u` (m) at wave-frame position `x_m`
+    /// in the last contact solve.
+    pub fn shear_at(&self, x_m: f64) -> f64 {
+        self.flow.solver.last_shear_at(x_m)
+    }
+
     /// The time reached (s).
     pub fn time(&self) -> f64 {
         if self.started {
             self.integrator.time()
         } else {
-            0.0
+            self.start_s
         }
     }
 
@@ -226,8 +255,9 @@ impl<'m> Engine<'m> {
     /// The record at the start, before any step.
     pub fn start(&mut self) -> Result<StepEnd, String> {
         let y0 = self.y0.clone();
-        self.flow.evaluate_at(0.0, &y0)?;
-        let end = self.step_end(0.0);
+        let t0 = self.start_s;
+        self.flow.evaluate_at(t0, &y0)?;
+        let end = self.step_end(t0);
         self.last = Some(end.clone());
         Ok(end)
     }
@@ -242,7 +272,7 @@ impl<'m> Engine<'m> {
             self.started = true;
             let y0 = self.y0.clone();
             self.integrator
-                .integrate(&mut self.flow, 0.0, &y0, self.end_s, observer)
+                .integrate(&mut self.flow, self.start_s, &y0, self.end_s, observer)
         };
         if let Err(e) = result {
             return Err(match self.flow.error.take() {
@@ -304,29 +334,23 @@ pub fn perturbation_note(model: &Model) -> Option<String> {
     ))
 }
 
-/// The wave-frame unknowns of the scenario's `[initial]` state: its
-/// harmonics turned back by the drive's start phase (a stationary pattern:
-/// its velocities are the pattern's travel, so the given ones are not
-/// used), the rotor at its initial speed. Without modes: the static state.
-fn initial_unknowns(
-    model: &Model,
-    solver: &crate::steady::SteadySolver,
-) -> Result<Vec<f64>, String> {
+/// The scenario's `[initial]` state at time 0: its modes (deviations from
+/// the static state) and the rotor's initial speed. Modes outside the
+/// operating family are refused.
+fn initial_start(model: &Model, solver: &crate::steady::SteadySolver) -> Result<LabStart, String> {
     let init = &model.scenario.initial;
-    let nu = solver.unknown_count();
-    let mut x = vec![0.0; nu];
-    x[nu - 1] = solver.speed_m_s_from_rpm(init.rotor_speed_rpm);
-    if init.stator.is_empty() && init.rotor.is_empty() {
-        return Ok(x);
-    }
-    let op = crate::steady::OperatingPoint::from_scenario(&model.scenario);
-    let direction = solver.frame(&op).map_err(|e| e.to_string())?.direction;
     let n = model.geometry.n_waves;
-    let start_rad = model.scenario.excitation.start_phase_deg.to_radians();
-    let ns = solver.stator_coordinates().len();
-    for (body, modes, coords, offset) in [
-        ("stator", &init.stator, solver.stator_coordinates(), 0),
-        ("rotor", &init.rotor, solver.rotor_coordinates(), ns),
+    let mut start = LabStart {
+        t_s: 0.0,
+        phase_rad: model.scenario.excitation.start_phase_deg.to_radians(),
+        stator_q_m: vec![0.0; model.stator_basis.dim()],
+        rotor_q_m: vec![0.0; model.rotor_basis.dim()],
+        rotor_position_m: 0.0,
+        rotor_speed_m_s: solver.speed_m_s_from_rpm(init.rotor_speed_rpm),
+    };
+    for (body, modes, q) in [
+        ("stator", &init.stator, &mut start.stator_q_m),
+        ("rotor", &init.rotor, &mut start.rotor_q_m),
     ] {
         for mode in modes {
             let j = mode.harmonic as usize;
@@ -335,19 +359,55 @@ fn initial_unknowns(
                     "initial.{body} harmonic {j}: the envelope engine carries only the operating family (multiples of n_waves = {n}); run the material-point engine (simulation.engine = \"material_point\")"
                 ));
             }
-            let (sn, cs) = (-direction * j as f64 * start_rad / n as f64).sin_cos();
-            let (a, b) = (mode.cos_m, mode.sin_m);
-            let (wa, wb) = (a * cs - b * sn, a * sn + b * cs);
-            for (k, &i) in coords.iter().enumerate() {
-                if FourierBasis::harmonic_of(i) != j {
-                    continue;
-                }
-                x[offset + k] = if j == 0 || i == FourierBasis::cos_index(j) {
-                    wa
-                } else {
-                    wb
-                };
+            if j == 0 {
+                q[0] = mode.cos_m;
+            } else if FourierBasis::sin_index(j) < q.len() {
+                q[FourierBasis::cos_index(j)] = mode.cos_m;
+                q[FourierBasis::sin_index(j)] = mode.sin_m;
             }
+        }
+    }
+    Ok(start)
+}
+
+/// The wave-frame unknowns of a lab-frame state: every stationary
+/// coordinate (the constant modes and the multiples of `n_waves`) turned
+/// back by the drive's phase; a stationary pattern's velocities are its
+/// travel, so the lab velocities are not needed. Content at other
+/// harmonics is not carried.
+pub fn lab_unknowns(
+    model: &Model,
+    solver: &crate::steady::SteadySolver,
+    start: &LabStart,
+) -> Result<Vec<f64>, String> {
+    let nu = solver.unknown_count();
+    let mut x = vec![0.0; nu];
+    x[nu - 1] = start.rotor_speed_m_s;
+    let mut op = crate::steady::OperatingPoint::from_scenario(&model.scenario);
+    if solver.options.lifted_rotor {
+        // The wave's direction is the drive's; a lifted rotor takes no torque.
+        op.load = crate::steady::SteadyLoad::Speed { speed_rpm: 0.0 };
+    }
+    let direction = solver.frame(&op).map_err(|e| e.to_string())?.direction;
+    let n = model.geometry.n_waves as f64;
+    let ns = solver.stator_coordinates().len();
+    for (q, coords, offset) in [
+        (&start.stator_q_m, solver.stator_coordinates(), 0),
+        (&start.rotor_q_m, solver.rotor_coordinates(), ns),
+    ] {
+        for (k, &i) in coords.iter().enumerate() {
+            let j = FourierBasis::harmonic_of(i);
+            if j == 0 {
+                x[offset + k] = q[0];
+                continue;
+            }
+            let (c, s) = (FourierBasis::cos_index(j), FourierBasis::sin_index(j));
+            let (sn, cs) = (-direction * j as f64 * start.phase_rad / n).sin_cos();
+            x[offset + k] = if i == c {
+                q[c] * cs - q[s] * sn
+            } else {
+                q[c] * sn + q[s] * cs
+            };
         }
     }
     Ok(x)

@@ -51,6 +51,33 @@ pub const ENVELOPE_FIELDS: &[(&str, &str)] = &[
     ("contact_solves", INT),
 ];
 
+/// The lab-frame start of a material-point checkpoint: its fields and
+/// rotor, at its time and drive phase (the drive goes on with that phase).
+fn lab_start_of(
+    system: &mut MotorSystem,
+    c: &crate::sim::run::Checkpoint,
+) -> Result<super::LabStart, String> {
+    let l = system.layout;
+    let y = &c.integrator.y;
+    if y.len() != l.dim() {
+        return Err(format!(
+            "the checkpoint holds {} state variables, this model has {}",
+            y.len(),
+            l.dim()
+        ));
+    }
+    let phase_here = system.excitation.at(c.t_s).phase_rad;
+    system.excitation.start_phase_rad += c.drive_phase_rad - phase_here;
+    Ok(super::LabStart {
+        t_s: c.t_s,
+        phase_rad: c.drive_phase_rad,
+        stator_q_m: y[l.qs()].to_vec(),
+        rotor_q_m: y[l.qr()].to_vec(),
+        rotor_position_m: y[l.c()],
+        rotor_speed_m_s: y[l.cd()],
+    })
+}
+
 /// What the samples carry from one to the next.
 struct Tally {
     /// The works of [`ENERGY_NAMES`] (model strip), by the trapezoidal rule
@@ -68,6 +95,7 @@ struct Tally {
     worst_averaging: f64,
     averaging_warned: bool,
     last_speed_rpm: f64,
+    last_sample_s: f64,
 }
 
 /// The run: its file, the helpers of the material-point model it shares,
@@ -88,24 +116,23 @@ struct EnvelopeRecorder<'m> {
 /// interrupted).
 pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSummary, String> {
     let wall = Instant::now();
-    if options.warm_start.is_some() {
-        return Err(
-            "--from: a warm start continues the material-point engine only (simulation.engine = \"material_point\")"
-                .into(),
-        );
-    }
     let (mut rec, ch) = open_recorder(model, options, output)?;
     let envelope = usm_channel(&mut rec, "/envelope", "usm.Envelope", ENVELOPE_FIELDS)?;
     let (excitation, load) = drive_from_scenario(&model.scenario);
-    let system = MotorSystem::new(model, excitation, load, options.layer_points)
+    let mut system = MotorSystem::new(model, excitation, load, options.layer_points)
         .map_err(|e| e.to_string())?;
     let period_s = 1.0 / model.scenario.excitation.frequency_hz;
-    let engine_options = EnvelopeOptions {
+    let mut engine_options = EnvelopeOptions {
         duration_s: options.duration_s,
         sample_interval_s: period_s / options.samples_per_period as f64,
         relative_tolerance: options.rtol,
         ..EnvelopeOptions::from_model(model)
     };
+    let mut start_s = 0.0;
+    if let Some(c) = &options.warm_start {
+        engine_options.start = Some(lab_start_of(&mut system, c)?);
+        start_s = c.t_s;
+    }
     let n = model.geometry.n_waves;
     let mut out = EnvelopeRecorder {
         model,
@@ -120,7 +147,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             last_powers: None,
             stored0_j: f64::NAN,
             tail: Vec::new(),
-            tail_from_s: 0.8 * options.duration_s,
+            tail_from_s: start_s + 0.8 * options.duration_s,
             samples: 0,
             last_balance: 0.0,
             worst_balance: 0.0,
@@ -128,12 +155,19 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             worst_averaging: 0.0,
             averaging_warned: false,
             last_speed_rpm: model.scenario.initial.rotor_speed_rpm,
+            last_sample_s: f64::NEG_INFINITY,
         },
     };
     let progress = progress_bar(options);
     let (status, t_end, steps) = match Engine::new(model, &engine_options) {
         Ok(mut engine) => {
-            let result = out.integrate(&mut engine, &wall, progress.as_ref());
+            let mut last = None;
+            let result = out.integrate(&mut engine, &wall, progress.as_ref(), &mut last);
+            // The solver's last contact is the last step end's unless a step failed.
+            let failed = matches!(result, Ok(RunStatus::Failed { .. }) | Err(_));
+            if let (Some(end), false) = (&last, failed) {
+                out.write_checkpoint(&engine, end)?;
+            }
             let stats = engine.cost().2.clone();
             let t = engine.time();
             (result, t, stats)
@@ -154,11 +188,16 @@ impl EnvelopeRecorder<'_> {
         engine: &mut Engine,
         wall: &Instant,
         progress: Option<&indicatif::ProgressBar>,
+        last_end: &mut Option<StepEnd>,
     ) -> Result<RunStatus, String> {
         let mut last = match engine.start() {
             Ok(s) => s,
             Err(reason) => return Ok(RunStatus::Failed { reason }),
         };
+        *last_end = Some(last.clone());
+        // The start is the file's first sample, on the sample grid or not (a
+        // warm start's restart state, as the material-point engine's).
+        self.write_sample(&last, &last, last.t_s, &last.y.clone())?;
         if let Some(note) = super::perturbation_note(self.model) {
             eprintln!("note: {note}");
             write_log(&mut self.rec, self.ch.log, 0, 2, &note)?;
@@ -197,18 +236,27 @@ impl EnvelopeRecorder<'_> {
             };
             let dim = next.y.len();
             for (k, &ts) in buffer.times.iter().enumerate() {
+                if ts <= self.tally.last_sample_s {
+                    continue;
+                }
                 let y = buffer.states[k * dim..(k + 1) * dim].to_vec();
                 self.write_sample(&last, &next, ts, &y)?;
             }
             buffer.times.clear();
             buffer.states.clear();
             self.write_envelope(&next)?;
+            *last_end = Some(next.clone());
             last = next;
             if let Some(pb) = progress {
                 pb.set_position((last.t_s * 1e6).round() as u64);
                 pb.set_message(format!("{:.1} rpm", last.speed_rpm()));
             }
             let _ = self.rec.flush();
+        }
+        // The end as the last sample, on the grid or not (a continuation's
+        // first sample is this state).
+        if last.t_s > self.tally.last_sample_s {
+            self.write_sample(&last, &last, last.t_s, &last.y.clone())?;
         }
         Ok(RunStatus::Completed)
     }
@@ -360,6 +408,7 @@ impl EnvelopeRecorder<'_> {
         }
         self.tally.samples += 1;
         self.tally.last_speed_rpm = speed_rpm;
+        self.tally.last_sample_s = t;
         Ok(())
     }
 
@@ -396,6 +445,68 @@ impl EnvelopeRecorder<'_> {
                     "point_switches": 0,
                 }),
             )
+            .map_err(record_error)
+    }
+
+    /// `/checkpoint` at the step end `end`, in the material-point engine's
+    /// form (`usm run --from` continues it with that engine): the lab fields,
+    /// each layer point's shear from the wave-frame layer at its position
+    /// (the point at lab `x` sits at `x - shift` in the wave frame),
+    /// the energy accounts restarted there (the balance's reference is this
+    /// state). Models whose points carry contact modes (the switched Coulomb
+    /// law, point pressures) get none, and a note says so.
+    fn write_checkpoint(&mut self, engine: &Engine, end: &StepEnd) -> Result<(), String> {
+        let time_ns = (end.t_s * 1e9).round() as u64;
+        if self.system.layout.modes > 0 {
+            let note = "no /checkpoint: the layer points carry contact modes (the switched Coulomb law or point pressures), which the envelope's layer does not set";
+            return write_log(&mut self.rec, self.ch.log, time_ns, 2, note);
+        }
+        let t = end.t_s;
+        let model = self.model;
+        let phase_rad = self.system.excitation.at(t).phase_rad;
+        self.lab_state(end, end, t, &end.y);
+        let l = self.system.layout;
+        let shift = end.state.wave_direction * phase_rad
+            / (model.geometry.n_waves as f64 * model.stator_basis.wave_number());
+        let c = self.y_lab[l.c()];
+        let layer = &self.system.layer;
+        let shear: Vec<f64> = (0..layer.points)
+            .map(|i| engine.shear_at(layer.point_position(i, c) - shift))
+            .collect();
+        self.y_lab[l.shear()].copy_from_slice(&shear);
+        for v in &mut self.y_lab[l.energy()] {
+            *v = 0.0;
+        }
+        // The balance restarts here: the input's capacitor part is counted
+        // from t = 0 in closed form, so its accumulator starts at minus that.
+        let e0 = l.energy().start;
+        self.y_lab[e0] = self.system.capacitor_energy(0.0) - self.system.capacitor_energy(t);
+        self.system.start_accumulators(t, &mut self.y_lab);
+        let stored0_j = self.system.stored_energy(t, &self.y_lab);
+        self.mark_points(end, phase_rad);
+        let period = 1.0 / model.scenario.excitation.frequency_hz;
+        let dt = period / model.scenario.output.samples_per_period as f64;
+        let checkpoint = crate::sim::run::Checkpoint {
+            t_s: t,
+            layer_points: self.system.layer.points,
+            integrator: crate::integrate::ResumePoint {
+                t,
+                y: self.y_lab.clone(),
+                h_next: None,
+                next_sample: (t / dt + 1e-9).floor() as u64 + 1,
+                quiet_until: t,
+                quiet: Vec::new(),
+                facold: 1e-4,
+            },
+            point_rates_m_s: vec![0.0; self.system.layer.points],
+            point_states: self.system.ws.point_state.clone(),
+            stored0_j,
+            drive_phase_rad: phase_rad,
+            scenario_toml: model.scenario.to_toml_string(),
+        };
+        let value = serde_json::to_value(&checkpoint).map_err(|e| e.to_string())?;
+        self.rec
+            .write_json(self.ch.checkpoint, time_ns, &value)
             .map_err(record_error)
     }
 

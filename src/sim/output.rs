@@ -442,7 +442,7 @@ pub(crate) struct Channels {
     pub(crate) contact: ChannelId,
     pub(crate) energy: ChannelId,
     pub(super) events: ChannelId,
-    pub(super) checkpoint: ChannelId,
+    pub(crate) checkpoint: ChannelId,
     /// `foxglove.Log`: the topology events and the run's end, for Foxglove's Log panel.
     pub(crate) log: ChannelId,
     /// `foxglove.SceneUpdate`, when `output.scene_every_samples` is set.

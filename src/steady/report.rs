@@ -137,6 +137,16 @@ impl SteadySolver<'_> {
         }
     }
 
+    /// The layer's shear displacement `u` (m) at wave-frame position `x_m`
+    /// in the last solve (zero with the rotor lifted).
+    pub(crate) fn last_shear_at(&self, x_m: f64) -> f64 {
+        if self.options.lifted_rotor {
+            0.0
+        } else {
+            self.sol.stresses_at(x_m).shear_displacement_m
+        }
+    }
+
     /// The contact summary of the last solve (zero with the rotor lifted).
     pub(crate) fn last_contact_summary(&self) -> ContactSummary {
         if self.options.lifted_rotor {

@@ -354,3 +354,49 @@ fn warm_starts_cross_between_the_engines() {
     }
     assert!((t_env - t_mp).abs() <= 0.01 * mu_n, "{t_env} then {t_mp}");
 }
+
+/// `scenarios/usr60-beating.toml` with the envelope engine: the slow pair
+/// is unstable there (linearised `+3,703 +- 4,658 i` 1/s), so the operating
+/// amplitude beats, its swing growing. When the swing takes the wave into
+/// full contact the quasi-static harmonics have no solution near the last
+/// state at any step: the run ends as failed, its file valid up to there,
+/// and the reason names the material-point engine.
+#[test]
+fn the_envelope_beats_on_the_beating_scenario_until_it_cannot_go_on() {
+    let mut sc = Scenario::from_file(std::path::Path::new("scenarios/usr60-beating.toml")).unwrap();
+    sc.simulation.engine = usm::scenario::SimulationEngine::Envelope;
+    let model = Model::build(&sc).unwrap();
+    let mut options = usm::sim::RunOptions::from_model(&model);
+    options.duration_s = 4e-3;
+    options.show_progress = false;
+    let path = std::env::temp_dir().join(format!("usm-envelope-beat-{}.mcap", std::process::id()));
+    let summary = usm::sim::run(&model, &options, &path).unwrap();
+    let envelope = usm::record::read_messages(&path, "/envelope").unwrap();
+    let rotor = usm::record::read_messages(&path, "/rotor/state").unwrap();
+    let _ = std::fs::remove_file(&path);
+    // The swing of the operating amplitude after the first millisecond.
+    let amplitudes: Vec<f64> = envelope
+        .iter()
+        .filter(|(t, _)| *t >= 1_000_000)
+        .map(|(_, m)| m["operating_amplitude_m"].as_f64().unwrap())
+        .collect();
+    let (lo, hi) = amplitudes
+        .iter()
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), &v| (a.min(v), b.max(v)));
+    let depth = (hi - lo) / (hi + lo);
+    eprintln!(
+        "amplitude {lo:.3e} to {hi:.3e} m (depth {depth:.3}); {} at {:.4e} s: {:?}",
+        summary.status, summary.simulated_s, summary.reason
+    );
+    assert!(depth > 0.2, "depth {depth}");
+    if summary.status != "completed" {
+        assert_eq!(summary.status, "failed");
+        assert!(summary
+            .reason
+            .as_deref()
+            .unwrap_or("")
+            .contains("material_point"));
+        let last_ns = rotor.last().unwrap().0;
+        assert!(last_ns as f64 * 1e-9 <= summary.simulated_s + 1e-12);
+    }
+}

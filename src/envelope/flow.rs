@@ -182,7 +182,7 @@ impl<'m> SlowFlow<'m> {
                 }
             }
         }
-        Err("the quasi-static harmonics did not converge (an impact or a mode faster than the envelope: run the material-point engine, simulation.engine = \"material_point\")".into())
+        Err("the quasi-static harmonics did not converge".into())
     }
 
     /// The largest scaled residual of the quasi-static rows at the last evaluation.
@@ -287,11 +287,14 @@ impl OdeSystem for SlowFlow<'_> {
             }
             Err(e) => {
                 // The integrator retries a shorter step on the non-finite
-                // derivative, or stops and reports this, the latest reason.
+                // derivative, or stops and reports the latest reason (a stage
+                // built on a failed one only repeats it).
                 if std::env::var_os("USM_ENVELOPE_DEBUG").is_some() {
                     eprintln!("rhs failed: {e} at t = {t:.9e} s, y {y:?}");
                 }
-                self.error = Some(format!("{e} at t = {t:.6e} s"));
+                if y.iter().all(|v| v.is_finite()) {
+                    self.error = Some(format!("{e} at t = {t:.6e} s"));
+                }
                 dydt.iter_mut().for_each(|v| *v = f64::NAN);
                 self.last_t = f64::NAN;
             }

@@ -275,10 +275,10 @@ impl<'m> Engine<'m> {
                 .integrate(&mut self.flow, self.start_s, &y0, self.end_s, observer)
         };
         if let Err(e) = result {
-            return Err(match self.flow.error.take() {
-                Some(reason) => format!("envelope engine: {reason}"),
-                None => format!("envelope engine: {e}"),
-            });
+            let reason = self.flow.error.take().unwrap_or_else(|| e.to_string());
+            return Err(format!(
+                "envelope engine: {reason}; the averaged flow has no quasi-static state there at any step (an impact, a jump or a mode faster than the envelope): run the material-point engine (simulation.engine = \"material_point\")"
+            ));
         }
         let t = self.integrator.time();
         let y = self.integrator.state().to_vec();

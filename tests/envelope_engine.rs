@@ -400,3 +400,55 @@ fn the_envelope_beats_on_the_beating_scenario_until_it_cannot_go_on() {
         assert!(last_ns as f64 * 1e-9 <= summary.simulated_s + 1e-12);
     }
 }
+
+/// `usm replay` of an envelope run reruns it with the envelope engine (the
+/// file's metadata names it, whatever the scenario's `simulation.engine`):
+/// every recorded message is the same.
+#[test]
+fn an_envelope_run_replays_exactly() {
+    let (base, steady) = rig_steady_state();
+    let sc = steady.scenario(&base);
+    let dir = std::env::temp_dir();
+    let id = std::process::id();
+    let scenario = dir.join(format!("usm-envelope-replay-{id}.toml"));
+    std::fs::write(&scenario, sc.to_toml_string()).unwrap();
+    let (first, second) = (
+        dir.join(format!("usm-envelope-replay-{id}-a.mcap")),
+        dir.join(format!("usm-envelope-replay-{id}-b.mcap")),
+    );
+    let usm = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_usm"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    usm(&[
+        "run",
+        &path(&scenario),
+        "--engine",
+        "envelope",
+        "--duration-s",
+        "1e-4",
+        "--quiet",
+        "-o",
+        &path(&first),
+    ]);
+    usm(&["replay", &path(&first), "--quiet", "-o", &path(&second)]);
+    for topic in ["/rotor/state", "/electrical", "/envelope", "/energy"] {
+        let (a, b) = (
+            usm::record::read_messages(&first, topic).unwrap(),
+            usm::record::read_messages(&second, topic).unwrap(),
+        );
+        assert!(!a.is_empty());
+        assert_eq!(a, b, "{topic}");
+    }
+    for f in [&scenario, &first, &second] {
+        let _ = std::fs::remove_file(f);
+    }
+}

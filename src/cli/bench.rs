@@ -414,6 +414,10 @@ pub fn envelope_bench(duration_s: Option<f64>) -> Result<String, String> {
         run.jacobians
     );
     out += &format!(
+        "  step set by   the operating pair {}, the rotor's position {}, its speed {} (trial steps)\n",
+        run.step_set_by[0], run.step_set_by[1], run.step_set_by[2]
+    );
+    out += &format!(
         "  usm run       {:8.3} s wall, {:8.2} motor ms / wall s; {} samples written\n",
         recorded.wall_s,
         ms / recorded.wall_s,

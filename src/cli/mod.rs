@@ -655,6 +655,12 @@ fn recorded_options(
         if let Some(n) = meta.get("samples_per_period").and_then(|v| v.parse().ok()) {
             options.samples_per_period = n;
         }
+        if let Some(e) = meta.get("engine") {
+            options.engine = match e.as_str() {
+                "envelope" => crate::scenario::SimulationEngine::Envelope,
+                _ => crate::scenario::SimulationEngine::MaterialPoint,
+            };
+        }
     }
     // A warm-started run replays from the same checkpoint.
     if summary.attachment_names().contains(&"warm_start.json") {

@@ -112,6 +112,9 @@ pub struct EnvelopeRun {
     pub jacobians: usize,
     /// The largest averaging error estimate of the run ([`StepEnd::averaging_error`]).
     pub averaging_error: f64,
+    /// Trial steps whose largest weighted error was in each state: the
+    /// operating pair, the rotor's position, its speed (what set the step).
+    pub step_set_by: [u64; 3],
 }
 
 /// The envelope at the end of an accepted step: the slow state, its rate,
@@ -466,7 +469,10 @@ pub fn run(model: &Model, options: &EnvelopeOptions) -> Result<EnvelopeRun, Stri
         buffer.states.clear();
     }
     let (solves, jacobians, stats) = engine.cost();
+    let d = &stats.error_dominance;
+    let count = |i: usize| d.get(i).copied().unwrap_or(0);
     Ok(EnvelopeRun {
+        step_set_by: [count(0) + count(1), count(2), count(3)],
         samples,
         accepted_steps: stats.accepted_steps,
         rejected_steps: stats.rejected_steps,

@@ -417,15 +417,8 @@ fn an_envelope_run_replays_exactly() {
         dir.join(format!("usm-envelope-replay-{id}-b.mcap")),
     );
     let usm = |args: &[&str]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_usm"))
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let (code, _, err) = crate::usm_cli::usm(args);
+        assert_eq!(code, 0, "{err}");
     };
     let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
     usm(&[

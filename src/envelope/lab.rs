@@ -51,11 +51,7 @@ impl Pattern {
         operating: [usize; 2],
     ) -> Self {
         let span = b.t_s - a.t_s;
-        let w = if span > 0.0 {
-            ((t - a.t_s) / span).clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
+        let w = weight(a, b, t);
         let lerp = |u: &[f64], v: &[f64]| -> Vec<f64> {
             u.iter().zip(v).map(|(p, q)| p + w * (q - p)).collect()
         };
@@ -80,6 +76,22 @@ impl Pattern {
             rotor_rate: slope(&sa.rotor_q_m, &sb.rotor_q_m),
         }
     }
+}
+
+/// The weight of `b` at `t` in a linear interpolation between the step ends `a` and `b`.
+pub(crate) fn weight(a: &StepEnd, b: &StepEnd, t: f64) -> f64 {
+    let span = b.t_s - a.t_s;
+    if span > 0.0 {
+        ((t - a.t_s) / span).clamp(0.0, 1.0)
+    } else {
+        1.0
+    }
+}
+
+/// The wave's travel `s` (m) at drive phase `phase_rad`: a lab point `x`
+/// sits at `x - s` in the wave frame.
+pub(crate) fn wave_shift_m(model: &crate::model::Model, direction: f64, phase_rad: f64) -> f64 {
+    direction * phase_rad / (model.geometry.n_waves as f64 * model.stator_basis.wave_number())
 }
 
 /// `(a, b)` of every harmonic `j` of `q` turned by `j angle_per_harmonic`, into `out`.

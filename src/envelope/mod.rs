@@ -221,11 +221,6 @@ impl<'m> Engine<'m> {
         })
     }
 
-    /// The scenario's excitation and load (as the material-point engine's).
-    pub fn drive(&self) -> (&crate::sim::drive::Excitation, &Load) {
-        (&self.flow.excitation, &self.flow.load)
-    }
-
     /// Contact solves, Jacobians and the integrator's counters so far.
     pub fn cost(&self) -> (usize, usize, &crate::integrate::Stats) {
         (

@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use serde_json::json;
 
-use super::lab::{lab_fields, LabFields, Pattern};
+use super::lab::{lab_fields, wave_shift_m, weight, LabFields, Pattern};
 use super::{averaging_warning, Engine, EnvelopeOptions, SampleBuffer, StepEnd, AVERAGING_WARNING};
 use crate::model::{FourierBasis, Model};
 use crate::record::{ChannelId, Recorder, RunStatus};
@@ -25,8 +25,8 @@ use crate::sim::run::{
     balance_metadata, progress_bar, RunOptions, RunSummary, StepLimiters, INTERRUPTED,
 };
 use crate::sim::system::{
-    drive_from_scenario, energy_balance_residual, energy_supplied_scale, rig_work, Diagnostics,
-    Load, MotorSystem, ENERGY_NAMES,
+    drive_from_scenario, energy_balance_residual, energy_supplied_scale, quadratic_form, rig_work,
+    Diagnostics, Load, MotorSystem, ENERGY_NAMES,
 };
 
 const NUM: &str = "number";
@@ -94,7 +94,6 @@ struct Tally {
     balance_exceeded_at: Option<f64>,
     worst_averaging: f64,
     averaging_warned: bool,
-    last_speed_rpm: f64,
     last_sample_s: f64,
 }
 
@@ -107,6 +106,8 @@ struct EnvelopeRecorder<'m> {
     envelope: ChannelId,
     system: MotorSystem<'m>,
     y_lab: Vec<f64>,
+    /// `y_lab` with the pattern's travel as the velocities (the averaged energy).
+    y_avg: Vec<f64>,
     operating: [usize; 2],
     tally: Tally,
 }
@@ -140,6 +141,7 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
         ch,
         envelope,
         y_lab: vec![0.0; system.layout.dim()],
+        y_avg: vec![0.0; system.layout.dim()],
         system,
         operating: [FourierBasis::cos_index(n), FourierBasis::sin_index(n)],
         tally: Tally {
@@ -154,7 +156,6 @@ pub fn run(model: &Model, options: &RunOptions, output: &Path) -> Result<RunSumm
             balance_exceeded_at: None,
             worst_averaging: 0.0,
             averaging_warned: false,
-            last_speed_rpm: model.scenario.initial.rotor_speed_rpm,
             last_sample_s: f64::NEG_INFINITY,
         },
     };
@@ -335,12 +336,7 @@ impl EnvelopeRecorder<'_> {
     fn write_sample(&mut self, a: &StepEnd, b: &StepEnd, t: f64, y: &[f64]) -> Result<(), String> {
         let lab = self.lab_state(a, b, t, y);
         let time_ns = (t * 1e9).round() as u64;
-        let span = b.t_s - a.t_s;
-        let w = if span > 0.0 {
-            ((t - a.t_s) / span).clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
+        let w = weight(a, b, t);
         let lerp = |p: f64, q: f64| p + w * (q - p);
         let nearer = if w < 0.5 { a } else { b };
         let system = &self.system;
@@ -356,19 +352,10 @@ impl EnvelopeRecorder<'_> {
                 model.rotor_rigid_mass_kg * system.speed_m_s_from_rpm(s.rate(t)) - rigid_force_n
             }
         };
-        let quad = |m: &nalgebra::DMatrix<f64>, v: &[f64]| -> f64 {
-            let mut s = 0.0;
-            for (i, vi) in v.iter().enumerate() {
-                for (j, vj) in v.iter().enumerate() {
-                    s += vi * m[(i, j)] * vj;
-                }
-            }
-            s
-        };
         let powers = [
             volts.a_v * ia + volts.b_v * ib,
-            quad(&model.stator_matrices.damping, &lab.stator_v_m_s),
-            quad(&model.rotor_matrices.damping, &lab.rotor_v_m_s),
+            quadratic_form(&model.stator_matrices.damping, &lab.stator_v_m_s),
+            quadratic_form(&model.rotor_matrices.damping, &lab.rotor_v_m_s),
             lerp(a.contact.slip_loss_w, b.contact.slip_loss_w),
             // The wave-frame layer reports its viscous loss whole (normal and shear).
             lerp(
@@ -407,7 +394,6 @@ impl EnvelopeRecorder<'_> {
                 .push((t, speed_rpm, torque_nm, powers[0] / frac, powers[7] / frac));
         }
         self.tally.samples += 1;
-        self.tally.last_speed_rpm = speed_rpm;
         self.tally.last_sample_s = t;
         Ok(())
     }
@@ -424,8 +410,7 @@ impl EnvelopeRecorder<'_> {
         let model = self.model;
         let frac = model.geometry.ring_fraction;
         let length = model.geometry.model_length_m;
-        let shift = nearer.state.wave_direction * phase_rad
-            / (model.geometry.n_waves as f64 * model.stator_basis.wave_number());
+        let shift = wave_shift_m(model, nearer.state.wave_direction, phase_rad);
         let lab = |x: f64| (x + shift).rem_euclid(length);
         let zones = &nearer.state.report.zones;
         let lerp = |p: f64, q: f64| p + w * (q - p);
@@ -466,8 +451,7 @@ impl EnvelopeRecorder<'_> {
         let phase_rad = self.system.excitation.at(t).phase_rad;
         self.lab_state(end, end, t, &end.y);
         let l = self.system.layout;
-        let shift = end.state.wave_direction * phase_rad
-            / (model.geometry.n_waves as f64 * model.stator_basis.wave_number());
+        let shift = wave_shift_m(model, end.state.wave_direction, phase_rad);
         let c = self.y_lab[l.c()];
         let layer = &self.system.layer;
         let shear: Vec<f64> = (0..layer.points)
@@ -515,8 +499,7 @@ impl EnvelopeRecorder<'_> {
     fn mark_points(&mut self, end: &StepEnd, phase_rad: f64) {
         let model = self.model;
         let length = model.geometry.model_length_m;
-        let shift = end.state.wave_direction * phase_rad
-            / (model.geometry.n_waves as f64 * model.stator_basis.wave_number());
+        let shift = wave_shift_m(model, end.state.wave_direction, phase_rad);
         let points = self.system.layer.points;
         let delta = length / points as f64;
         // The points ride on the rotor: point i is at `c + i delta` in the lab.
@@ -555,10 +538,10 @@ impl EnvelopeRecorder<'_> {
         // The averaged flow's stored energy: the kinetic energy of the
         // pattern's travel (the first-order flow drops the inertia of `Q'`).
         let l = self.system.layout;
-        let mut y_avg = self.y_lab.clone();
-        y_avg[l.vs()].copy_from_slice(&lab.stator_travel_v_m_s);
-        y_avg[l.vr()].copy_from_slice(&lab.rotor_travel_v_m_s);
-        let stored_now = self.system.stored_energy(t, &y_avg);
+        self.y_avg.copy_from_slice(&self.y_lab);
+        self.y_avg[l.vs()].copy_from_slice(&lab.stator_travel_v_m_s);
+        self.y_avg[l.vr()].copy_from_slice(&lab.rotor_travel_v_m_s);
+        let stored_now = self.system.stored_energy(t, &self.y_avg);
         let tally = &mut self.tally;
         if let Some((t0, p0)) = tally.last_powers {
             for (k, acc) in tally.works_j.iter_mut().enumerate() {

@@ -922,7 +922,7 @@ impl Diagonals {
     }
 }
 
-fn quadratic_form(a: &DMatrix<f64>, x: &[f64]) -> f64 {
+pub(crate) fn quadratic_form(a: &DMatrix<f64>, x: &[f64]) -> f64 {
     let mut s = 0.0;
     for (i, xi) in x.iter().enumerate() {
         for (j, xj) in x.iter().enumerate() {
